@@ -1,0 +1,267 @@
+"""The batched simulator and task: B environments stepped at once (arrays ``(B, ...)``).
+
+``CoopPushCore`` owns the physics state, the hidden friction, the reference trajectories,
+observations, rewards and termination. The PettingZoo, Gymnasium and vector environments are thin
+views of it (the single env is B = 1).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import trajectories as traj
+from .config import EnvConfig, make_config
+from .friction import GRAVITY, cell_weights, polygon_quadrature
+from .physics import integrate
+from .presets import draw_friction
+
+POS_SCALE = 0.1  # m
+THETA_SCALE = 0.5  # rad
+VEL_SCALE = 0.5  # m/s
+OMEGA_SCALE = 1.0  # rad/s
+ACC_SCALE = 1.0
+FRICTION_EPS = 1e-5  # m/s, regularisation of v/|v| (creep speed below the limit ~ 0.6 eps)
+CELL_SMOOTHING = 0.3  # l = alpha sqrt(cell area)
+NEWTON_MAX_ITER = 40
+NEWTON_TOL = 1e-14
+STATE_BASE = 16
+
+__all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE"]
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+class CoopPushCore:
+    """Batched cooperative-pushing simulator and task.
+
+    Arguments: ``num_envs`` (B) and the configuration keywords of :mod:`coop_env.config`
+    (``task``, ``preset``, ``f_max``, ``mu_f``, ``control_dt``, ``physics_dt``, ``max_cycles``,
+    ``body``, ``contacts``, ``reward_weights``, ``termination``, ``action_mode``, ...).
+
+    Per-environment generators: env ``i`` reset with seed ``s`` uses
+    ``SeedSequence(s).spawn(B)[i]``, so env 0 of a batch matches a single env with the same seed.
+    """
+
+    def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, **kwargs: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if config is not None and kwargs:
+            raise ValueError("give either config or keywords, not both")
+        self.cfg = config if config is not None else make_config(**kwargs)
+        cfg = self.cfg
+        B, N = int(num_envs), cfg.n_fingers
+        self.num_envs, self.n_fingers = B, N
+        self.body, self.grasp = cfg.body, cfg.grasp
+        self.quad = polygon_quadrature(cfg.body, cfg.quadrature)
+        self._rx = np.ascontiguousarray(self.quad.points[:, 0])
+        self._ry = np.ascontiguousarray(self.quad.points[:, 1])
+        self._l2 = float((CELL_SMOOTHING**2) * self.quad.areas.mean())
+        self.W = cfg.grasp.W.copy()  # (3, 2N)
+        self.obs_dim = 18 + N
+        self.state_dim = STATE_BASE + 2 * N
+        # state
+        self.q = np.zeros((B, 3))
+        self.v = np.zeros((B, 3))
+        self.t = np.zeros(B)
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.params = np.zeros((B, 3, traj.N_PARAMS))
+        self.forces = np.zeros((B, N, 2))
+        self.done = np.ones(B, dtype=bool)
+        # hidden friction
+        K = self.quad.n_cells
+        self.mass = np.full(B, cfg.body.mass)
+        self.inertia = np.full(B, cfg.body.inertia)
+        self.cw = np.zeros((B, K))
+        self.mu = np.zeros(B)
+        self.sF = np.ones(B)
+        self.sT = np.ones(B)
+        self.mu_f_true = np.full(B, cfg.mu_f)
+        self.fields: list[Any] = [None] * B
+        # diagnostics of the last step
+        self.friction = np.zeros((B, 3))
+        self.friction_power = np.zeros(B)
+        self.newton_iters = np.zeros(B, dtype=np.int64)
+        self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(B)]
+        self._scale_pos = np.array([POS_SCALE, POS_SCALE])
+        self._onehot = np.eye(N)
+        self._Lobs = np.concatenate([cfg.grasp.points / POS_SCALE, cfg.grasp.normals], axis=1)
+
+    # ------------------------------------------------------------------ seeding and reset
+    def seed(self, seed: int | None) -> None:
+        """Reseed every environment's generator from ``seed``."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or seed < 0):
+            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        ss = np.random.SeedSequence(None if seed is None else int(seed))
+        self._rngs = [np.random.default_rng(s) for s in ss.spawn(self.num_envs)]
+
+    def reset(self, seed: int | None = None, env_ids: Any = None) -> np.ndarray:
+        """Reset ``env_ids`` (default all); ``seed`` reseeds all generators first. Returns the
+        observations (B, N, obs_dim) of all environments."""
+        if seed is not None:
+            self.seed(seed)
+        ids = range(self.num_envs) if env_ids is None else np.atleast_1d(env_ids)
+        cfg = self.cfg
+        for i in ids:
+            rng = self._rngs[i]
+            p, q0 = traj.sample_trajectory(cfg.task, rng)
+            d = draw_friction(cfg.preset, cfg.body, self.quad, rng)
+            self.params[i] = p
+            self.q[i] = q0
+            self.v[i] = 0.0
+            self.t[i] = 0.0
+            self.steps[i] = 0
+            self.forces[i] = 0.0
+            self.done[i] = False
+            m = cfg.body.mass * d.mass_scale
+            self.mass[i] = m
+            self.inertia[i] = cfg.body.inertia * d.mass_scale
+            self.mu[i] = d.mu
+            self.cw[i] = d.mu * cell_weights(d.field, self.quad, m * GRAVITY)
+            self.sF[i], self.sT[i] = d.force_scale, d.torque_scale
+            self.mu_f_true[i] = cfg.mu_f * d.mu_f_scale
+            self.fields[i] = d.field
+        return self.observations()
+
+    # ------------------------------------------------------------------ stepping
+    def action_to_forces(self, actions: np.ndarray) -> np.ndarray:
+        """Normalised actions (B, N, 2) -> finger forces (F_n, F_t) in newtons.
+
+        ``a0`` in [-1, 1] maps to ``F_n = F_max (a0 + 1) / 2``; ``a1`` to
+        ``F_t = a1 mu_f F_n`` (nominal ``mu_f``). Out-of-range values are clipped. With
+        ``action_mode='force'`` the actions are forces: ``F_n`` clipped to [0, F_max]."""
+        a = np.asarray(actions, dtype=float)
+        if self.cfg.action_mode == "normalized":
+            a = np.clip(a, -1.0, 1.0)
+            fn = self.cfg.f_max * 0.5 * (a[..., 0] + 1.0)
+            ft = a[..., 1] * self.cfg.mu_f * fn
+        else:
+            hi = np.inf if self.cfg.f_max is None else self.cfg.f_max
+            fn = np.clip(a[..., 0], 0.0, hi)
+            ft = a[..., 1]
+        return np.stack([fn, ft], axis=-1)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Advance every environment one control period under ``actions`` (B, N, 2).
+
+        Environments already done are stepped too (callers reset them); see ``done``.
+        Returns ``obs (B, N, obs_dim), reward (B,), terminated (B,), truncated (B,), info``.
+        """
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, self.n_fingers, 2):
+            raise ValueError(f"actions must have shape {(self.num_envs, self.n_fingers, 2)}, "
+                             f"got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite (got NaN or inf)")
+        return self.step_forces(self.action_to_forces(a))
+
+    def step_forces(self, forces: np.ndarray):
+        """Like :meth:`step` with finger forces ``(F_n, F_t)`` (B, N, 2) in newtons; ``F_n`` is
+        clipped to [0, F_max] and ``F_t`` to the true friction cone ``|F_t| <= mu_f F_n`` (the
+        finger slips beyond it)."""
+        f = np.array(forces, dtype=float)
+        hi = np.inf if self.cfg.f_max is None else self.cfg.f_max
+        np.clip(f[..., 0], 0.0, hi, out=f[..., 0])
+        lim = self.mu_f_true[:, None] * f[..., 0]
+        np.clip(f[..., 1], -lim, lim, out=f[..., 1])
+        self.forces = f
+        fb = f.reshape(self.num_envs, -1) @ self.W.T  # (B, 3) body-frame wrench
+        integrate(self.q, self.v, np.ascontiguousarray(fb), self.mass, self.inertia, self._rx,
+                  self._ry, self.cw, self.sF, self.sT, self.cfg.physics_dt, self.cfg.n_substeps,
+                  self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER, NEWTON_TOL, self.friction,
+                  self.friction_power, self.newton_iters)
+        self.t += self.cfg.control_dt
+        self.steps += 1
+        return self._post_step()
+
+    # ------------------------------------------------------------------ task
+    def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference's pose, velocity and acceleration (B, 3) each at the current time."""
+        return traj.evaluate(self.params, self.t)
+
+    def errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position error norm (B,) in metres and wrapped orientation error (B,) in radians."""
+        qd, _, _ = self.reference()
+        ep = np.hypot(self.q[:, 0] - qd[:, 0], self.q[:, 1] - qd[:, 1])
+        return ep, wrap_angle(self.q[:, 2] - qd[:, 2])
+
+    def _post_step(self):
+        cfg = self.cfg
+        qd, dqd, ddqd = self.reference()
+        ep_vec = self.q[:, :2] - qd[:, :2]
+        ep = np.hypot(ep_vec[:, 0], ep_vec[:, 1])
+        eth = wrap_angle(self.q[:, 2] - qd[:, 2])
+        fn = self.forces[..., 0]
+        max_fn = fn.max(axis=1)
+        w = cfg.reward_weights
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        if cfg.termination is not None:
+            terminated = (ep > cfg.termination["pos"]) | (np.abs(eth) > cfg.termination["theta"])
+        terminated |= ~np.all(np.isfinite(self.q), axis=1) | ~np.all(np.isfinite(self.v), axis=1)
+        reward = (w["pos"] * np.exp(-ep / 0.05) + w["theta"] * np.exp(-np.abs(eth) / 0.2)
+                  - w["force"] * max_fn / cfg.force_scale - w["termination"] * terminated)
+        truncated = (self.steps >= cfg.max_cycles) & ~terminated
+        self.done = terminated | truncated
+        info = {
+            "pos_err": ep,
+            "theta_err": eth,
+            "max_normal": max_fn,
+            "normal_forces": fn.copy(),
+            "tangential_forces": self.forces[..., 1].copy(),
+            "friction_power": self.friction_power.copy(),
+            "time": self.t.copy(),
+        }
+        return self._observations(qd, dqd, ddqd), reward, terminated, truncated, info
+
+    def observations(self) -> np.ndarray:
+        return self._observations(*self.reference())
+
+    def _observations(self, qd, dqd, ddqd) -> np.ndarray:
+        """Per-agent observations (B, N, 18 + N), object frame, scaled to order 1:
+        ``[e_p (2)/0.1, e_theta/0.5, e_v (2)/0.5, e_w/1, v_d (2)/0.5, w_d, a_d (2), alpha_d,
+        cos theta, sin theta, L_i (2)/0.1, n_i (2), one-hot agent index (N)]``."""
+        B, N = self.num_envs, self.n_fingers
+        th = self.q[:, 2]
+        c, s = np.cos(th), np.sin(th)
+
+        def to_body(x, y):
+            return c * x + s * y, -s * x + c * y
+
+        ex, ey = to_body(self.q[:, 0] - qd[:, 0], self.q[:, 1] - qd[:, 1])
+        evx, evy = to_body(self.v[:, 0] - dqd[:, 0], self.v[:, 1] - dqd[:, 1])
+        vdx, vdy = to_body(dqd[:, 0], dqd[:, 1])
+        adx, ady = to_body(ddqd[:, 0], ddqd[:, 1])
+        shared = np.stack([
+            ex / POS_SCALE, ey / POS_SCALE, wrap_angle(th - qd[:, 2]) / THETA_SCALE,
+            evx / VEL_SCALE, evy / VEL_SCALE, (self.v[:, 2] - dqd[:, 2]) / OMEGA_SCALE,
+            vdx / VEL_SCALE, vdy / VEL_SCALE, dqd[:, 2] / OMEGA_SCALE,
+            adx / ACC_SCALE, ady / ACC_SCALE, ddqd[:, 2] / ACC_SCALE, c, s,
+        ], axis=1)  # (B, 14)
+        obs = np.empty((B, N, self.obs_dim), dtype=np.float32)
+        obs[:, :, :14] = shared[:, None, :]
+        obs[:, :, 14:18] = self._Lobs[None]
+        obs[:, :, 18:] = self._onehot[None]
+        return obs
+
+    def state(self) -> np.ndarray:
+        """Global state (B, 16 + 2N), world frame: ``X, Y, theta, Xdot, Ydot, thetadot``, the
+        reference's pose, velocity and acceleration (9), time, then the last finger forces
+        ``F_1n, F_1t, ..., F_Nn, F_Nt``. Holds nothing of the hidden friction."""
+        qd, dqd, ddqd = self.reference()
+        return np.concatenate([self.q, self.v, qd, dqd, ddqd, self.t[:, None],
+                               self.forces.reshape(self.num_envs, -1)], axis=1).astype(np.float32)
+
+    # ------------------------------------------------------------------ snapshot
+    _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
+                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power")
+
+    def get_snapshot(self) -> dict[str, Any]:
+        return {k: getattr(self, k).copy() for k in self._STATE_ATTRS}
+
+    def set_snapshot(self, snap: dict[str, Any]) -> None:
+        for k in self._STATE_ATTRS:
+            setattr(self, k, snap[k].copy())

@@ -1,0 +1,145 @@
+"""Support friction from a pressure distribution over quadrature cells (paper eq. 1; DESIGN.md).
+
+``F = -mu sum_k p_k v_k/|v_k|``, ``T = -mu sum_k p_k (r_k x v_k)/|v_k|`` with ``v_k = v + w x r_k``
+at cell centres ``r_k`` and weights ``p_k`` (sum = m g). Cells come from a fan triangulation of the
+convex polygon about its centroid, each triangle split into ``n^2`` similar sub-triangles
+(midpoint rule). A pressure *field* is a continuous function, so a fine reference quadrature can
+evaluate the same distribution.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Body, cross2
+
+GRAVITY = 9.81
+
+__all__ = [
+    "GRAVITY",
+    "Quadrature",
+    "PressureField",
+    "polygon_quadrature",
+    "uniform_pressure",
+    "random_pressure",
+    "cell_weights",
+    "friction_wrench",
+    "max_friction_torque",
+]
+
+
+@dataclass(frozen=True)
+class Quadrature:
+    """Cell centres ``points`` (K, 2), body frame, and cell areas ``areas`` (K,)."""
+
+    points: np.ndarray
+    areas: np.ndarray
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.areas)
+
+
+def polygon_quadrature(body: Body, n: int) -> Quadrature:
+    """Midpoint quadrature of ``body`` with ``n_edges * n^2`` triangular cells."""
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"quadrature resolution must be a positive int, got {n!r}")
+    pts, areas = [], []
+    # barycentric sub-triangles of the reference triangle (0,0),(1,0),(0,1)
+    sub = []
+    for i in range(n):
+        for j in range(n - i):
+            sub.append(((i, j), (i + 1, j), (i, j + 1)))
+            if i + j < n - 1:
+                sub.append(((i + 1, j), (i + 1, j + 1), (i, j + 1)))
+    sub = np.array(sub, dtype=float) / n  # (n^2, 3, 2) barycentric (s, t)
+    cen = sub.mean(axis=1)  # (n^2, 2)
+    for e in range(body.n_edges):
+        a, b = body.edge(e)
+        # point = 0 + s a + t b (fan from centroid at origin)
+        pts.append(cen[:, :1] * a + cen[:, 1:] * b)
+        areas.append(np.full(len(cen), 0.5 * abs(cross2(a, b)) / n**2))
+    return Quadrature(np.concatenate(pts), np.concatenate(areas))
+
+
+@dataclass(frozen=True)
+class PressureField:
+    """Pressure density ``g(r) = exp(c . phi(r)) (1 + lam . r)`` up to normalisation, with
+    ``phi = (x, y, x^2, xy, y^2)/scale`` powers; ``lam`` puts the centre of pressure at ``centre``
+    on the quadrature it was fitted on. ``coef = 0, lam = 0`` is uniform pressure."""
+
+    coef: np.ndarray
+    lam: np.ndarray
+    scale: float
+
+    def density(self, r: np.ndarray) -> np.ndarray:
+        x, y = r[..., 0] / self.scale, r[..., 1] / self.scale
+        phi = np.stack([x, y, x * x, x * y, y * y], axis=-1)
+        return np.exp(phi @ self.coef) * (1.0 + r @ self.lam)
+
+
+def uniform_pressure(body: Body) -> PressureField:
+    return PressureField(np.zeros(5), np.zeros(2), body.radius)
+
+
+def cell_weights(field: PressureField, quad: Quadrature, total: float) -> np.ndarray:
+    """Cell loads ``p_k`` (sum = ``total``, e.g. m g) of ``field`` on ``quad``."""
+    p = field.density(quad.points) * quad.areas
+    return p * (total / p.sum())
+
+
+def _centre_tilt(g: np.ndarray, quad: Quadrature, centre: np.ndarray) -> np.ndarray:
+    """``lam`` with ``sum g_k (1 + lam.r_k)(r_k - c) = 0`` (centre of pressure at ``c``)."""
+    w = g * quad.areas
+    d = quad.points - centre
+    m1 = w @ d
+    S = (w[:, None] * d).T @ quad.points
+    return -np.linalg.solve(S, m1)
+
+
+def random_pressure(
+    body: Body, quad: Quadrature, rng: np.random.Generator, strength: float = 1.0,
+    centre: np.ndarray | None = None,
+) -> PressureField:
+    """A random smooth positive pressure field whose centre of pressure is at ``centre``
+    (default: the centroid, as for a rigid body resting on the table). ``strength`` scales the
+    log-polynomial coefficients; the field is redrawn weaker until it is positive everywhere."""
+    centre = np.zeros(2) if centre is None else np.asarray(centre, float)
+    scale = body.radius
+    c = rng.normal(0.0, strength, size=5) * np.array([1.0, 1.0, 0.7, 0.7, 0.7])
+    for _ in range(30):
+        base = PressureField(c, np.zeros(2), scale)
+        g = base.density(quad.points)
+        lam = _centre_tilt(g, quad, centre)
+        if np.all(1.0 + body.vertices @ lam > 0.05) and np.all(1.0 + quad.points @ lam > 0.05):
+            return PressureField(c, lam, scale)
+        c = 0.7 * c
+    return PressureField(np.zeros(5), _centre_tilt(np.ones(quad.n_cells), quad, centre), scale)
+
+
+def friction_wrench(
+    twist: np.ndarray, points: np.ndarray, weights: np.ndarray, eps: float = 0.0
+) -> np.ndarray:
+    """Body-frame friction wrench ``(F_x, F_y, T)`` for body twists ``(v_x, v_y, w)``.
+
+    ``twist`` (..., 3); ``points`` (K, 2); ``weights`` (..., K) = mu p_k. ``eps`` regularises
+    ``v/|v|`` as ``v/sqrt(|v|^2 + eps^2)`` (0: exact Coulomb, zero at rest). Reference
+    implementation in numpy; the simulator's kernel computes the same sum.
+    """
+    twist = np.asarray(twist, float)
+    vx = twist[..., 0:1] - twist[..., 2:3] * points[:, 1]
+    vy = twist[..., 1:2] + twist[..., 2:3] * points[:, 0]
+    s = np.sqrt(vx * vx + vy * vy + eps * eps)
+    s = np.where(s > 0, s, np.inf)
+    ux, uy = vx / s, vy / s
+    fx = -(weights * ux).sum(-1)
+    fy = -(weights * uy).sum(-1)
+    tz = -(weights * (points[:, 0] * uy - points[:, 1] * ux)).sum(-1)
+    return np.stack([fx, fy, tz], axis=-1)
+
+
+def max_friction_torque(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Friction torque for pure rotation about the centroid, ``sum_k mu p_k |r_k|``."""
+    return (weights * np.linalg.norm(points, axis=1)).sum(-1)

@@ -1,0 +1,217 @@
+"""Batched rigid-body integration with implicit distributed friction (DESIGN.md, eq. 1).
+
+Per physics step ``h`` and environment, with body-frame twist ``v = (v_x, v_y, w)``, applied
+body-frame wrench ``f`` (from the fingers, held over the control period) and
+``M = diag(m, m, I)``::
+
+    v* = v + h M^-1 f
+    v+ = argmin_v  1/2 |v - v*|^2_{S^-1 M} + h D(v),   D(v) = sum_k c_k sqrt(|v_k|^2 + w^2 l^2 + eps^2)
+
+with ``v_k = v + w x r_k`` the velocity of cell k, ``c_k = mu p_k``, ``S = diag(s_F, s_F, s_T)``
+the ``paper`` preset's scales (1 otherwise). This is backward Euler on the friction: its optimality
+condition is ``M (v+ - v) = h (f + S F(v+))`` with ``F = -grad D`` the friction wrench. The
+minimiser is found by Newton's method with backtracking (a smooth strictly convex problem), so
+
+- below the friction limit the object stays put: ``v+`` is of order ``eps`` (creep), no chatter;
+- above it, it slides with the right deceleration (the step is exact for constant sliding);
+- friction never adds energy: ``F(v+) . v+ <= 0`` at every step.
+
+``l = alpha sqrt(cell area)`` smooths ``v/|v|`` over a cell's extent near a centre of rotation
+(quadrature accuracy, see ``friction.py``). Pose is advanced with the trapezoid rule. The kernel is
+compiled with numba because the per-cell Newton loop is the simulator's hot spot (numpy would
+allocate a (B, K) temporary per operation); the same source serves B = 1 and large batches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = ["integrate"]
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2):
+    # Cholesky of a symmetric positive-definite 3x3, returns -H^-1 g
+    l00 = math.sqrt(H00)
+    l10 = H01 / l00
+    l20 = H02 / l00
+    l11 = math.sqrt(H11 - l10 * l10)
+    l21 = (H12 - l20 * l10) / l11
+    l22 = math.sqrt(H22 - l20 * l20 - l21 * l21)
+    y0 = -g0 / l00
+    y1 = (-g1 - l10 * y0) / l11
+    y2 = (-g2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return x0, x1, x2
+
+
+@njit(cache=True, fastmath=False)
+def _dissipation(x0, x1, x2, rx, ry, c, l2, eps2):
+    K = rx.shape[0]
+    e = eps2 + x2 * x2 * l2
+    acc = 0.0
+    for k in range(K):
+        ux = x0 - x2 * ry[k]
+        uy = x1 + x2 * rx[k]
+        acc += c[k] * (math.sqrt(ux * ux + uy * uy + e))
+    return acc
+
+
+@njit(cache=True, fastmath=False)
+def _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2, max_iter, tol):
+    """Newton solve of the backward-Euler friction step; returns (v+, iterations)."""
+    x0, x1, x2 = vx, vy, w
+    K = rx.shape[0]
+    it = 0
+    for it in range(1, max_iter + 1):
+        g0 = mx * (x0 - sx)
+        g1 = mx * (x1 - sy)
+        g2 = mw * (x2 - sw)
+        H00 = mx
+        H11 = mx
+        H22 = mw
+        H01 = 0.0
+        H02 = 0.0
+        H12 = 0.0
+        e = eps2 + x2 * x2 * l2
+        zl = x2 * l2
+        fd = 0.0
+        for k in range(K):
+            ux = x0 - x2 * ry[k]
+            uy = x1 + x2 * rx[k]
+            a = ux * ux + uy * uy + e
+            phi = math.sqrt(a)
+            ck = h * c[k]
+            fd += ck * phi
+            iphi = ck / phi
+            # gradient J^T z / phi, J = [[1, 0, -ry], [0, 1, rx], [0, 0, l]], z = J x
+            gt = -ry[k] * ux + rx[k] * uy + zl
+            g0 += iphi * ux
+            g1 += iphi * uy
+            g2 += iphi * gt
+            # Hessian J^T (I/phi - z z^T / phi^3) J
+            i3 = iphi / a
+            H00 += iphi - i3 * ux * ux
+            H11 += iphi - i3 * uy * uy
+            H01 += -i3 * ux * uy
+            H02 += iphi * (-ry[k]) - i3 * ux * gt
+            H12 += iphi * rx[k] - i3 * uy * gt
+            H22 += iphi * (ry[k] * ry[k] + rx[k] * rx[k] + l2) - i3 * gt * gt
+        d0, d1, d2 = _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2)
+        dec = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement squared
+        if dec <= tol:
+            break
+        f0 = 0.5 * (mx * ((x0 - sx) ** 2 + (x1 - sy) ** 2) + mw * (x2 - sw) ** 2) + fd
+        t = 1.0
+        for _ in range(30):
+            y0 = x0 + t * d0
+            y1 = x1 + t * d1
+            y2 = x2 + t * d2
+            f1 = 0.5 * (mx * ((y0 - sx) ** 2 + (y1 - sy) ** 2) + mw * (y2 - sw) ** 2)
+            f1 += h * _dissipation(y0, y1, y2, rx, ry, c, l2, eps2)
+            if f1 <= f0 - 0.25 * t * dec:
+                break
+            t *= 0.5
+        x0 = x0 + t * d0
+        x1 = x1 + t * d1
+        x2 = x2 + t * d2
+    return x0, x1, x2, it
+
+
+@njit(cache=True, fastmath=False)
+def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+                   max_iter, tol, fric, power, iters):
+    m = mass[b]
+    radius = 0.0
+    for k in range(rx.shape[0]):
+        rr = math.sqrt(rx[k] * rx[k] + ry[k] * ry[k])
+        if rr > radius:
+            radius = rr
+    stick_speed = 20.0 * math.sqrt(eps2)
+    inertia_b = inertia[b]
+    mx = m / sF[b]
+    mw = inertia_b / sT[b]
+    c = cw[b]
+    pmax = -np.inf
+    itmax = 0
+    for _ in range(n_sub):
+        vwx, vwy, w = v[b, 0], v[b, 1], v[b, 2]
+        th = q[b, 2] + 0.5 * h * w  # frozen frame at the predicted mid-step orientation
+        ct = math.cos(th)
+        st = math.sin(th)
+        vx = ct * vwx + st * vwy
+        vy = -st * vwx + ct * vwy
+        hh = 0.5 * h
+        sx = vx + hh * fb[b, 0] / m
+        sy = vy + hh * fb[b, 1] / m
+        sw = w + hh * fb[b, 2] / inertia_b
+        # implicit midpoint: backward Euler over h/2 to the midpoint u, then extrapolate
+        u0, u1, u2, it = _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, hh,
+                                            l2, eps2, max_iter, tol)
+        fx = m * (u0 - sx) / hh
+        fy = m * (u1 - sy) / hh
+        tz = inertia_b * (u2 - sw) / hh
+        p = fx * u0 + fy * u1 + tz * u2
+        if abs(u0) + abs(u1) + abs(u2) * radius < stick_speed:
+            # stuck at the midpoint: stay on the stick branch (no extrapolated reversal)
+            x0, x1, x2, it2 = _implicit_friction(u0, u1, u2, u0 + hh * fb[b, 0] / m,
+                                                 u1 + hh * fb[b, 1] / m,
+                                                 u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx, ry,
+                                                 c, hh, l2, eps2, max_iter, tol)
+            it += it2
+        else:
+            x0 = 2.0 * u0 - vx
+            x1 = 2.0 * u1 - vy
+            x2 = 2.0 * u2 - w
+        if it > itmax:
+            itmax = it
+        if p > pmax:
+            pmax = p
+        nwx = ct * x0 - st * x1
+        nwy = st * x0 + ct * x1
+        q[b, 0] += 0.5 * h * (vwx + nwx)
+        q[b, 1] += 0.5 * h * (vwy + nwy)
+        q[b, 2] += 0.5 * h * (w + x2)
+        v[b, 0] = nwx
+        v[b, 1] = nwy
+        v[b, 2] = x2
+        fric[b, 0] = fx
+        fric[b, 1] = fy
+        fric[b, 2] = tz
+    power[b] = pmax
+    iters[b] = itmax
+
+
+@njit(cache=True)
+def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+                      max_iter, tol, fric, power, iters):
+    for b in range(q.shape[0]):
+        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+                       max_iter, tol, fric, power, iters)
+
+
+@njit(cache=True, parallel=True)
+def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+                        max_iter, tol, fric, power, iters):
+    for b in prange(q.shape[0]):
+        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+                       max_iter, tol, fric, power, iters)
+
+
+PARALLEL_MIN_BATCH = 64
+
+
+def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+              max_iter, tol, fric, power, iters) -> None:
+    """Advance poses ``q`` (B, 3) and world velocities ``v`` (B, 3) in place over ``n_sub``
+    physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3). Writes the last
+    step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
+    substeps ``power`` (B,), and the largest Newton iteration count ``iters`` (B,)."""
+    fn = _integrate_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _integrate_serial
+    fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2, max_iter, tol,
+       fric, power, iters)
