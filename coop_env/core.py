@@ -59,7 +59,9 @@ class CoopPushCore:
         self.quad = polygon_quadrature(cfg.body, cfg.quadrature)
         self._rx = np.ascontiguousarray(self.quad.points[:, 0])
         self._ry = np.ascontiguousarray(self.quad.points[:, 1])
-        self._l2 = float((CELL_SMOOTHING**2) * self.quad.areas.mean())
+        #: cell-extent smoothing length l of v/|v| (physics.py), metres
+        self.smoothing_length = float(CELL_SMOOTHING * np.sqrt(self.quad.areas.mean()))
+        self._l2 = self.smoothing_length**2
         self.W = cfg.grasp.W.copy()  # (3, 2N)
         self.obs_dim = 18 + N
         self.state_dim = STATE_BASE + 2 * N

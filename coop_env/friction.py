@@ -120,23 +120,27 @@ def random_pressure(
 
 
 def friction_wrench(
-    twist: np.ndarray, points: np.ndarray, weights: np.ndarray, eps: float = 0.0
+    twist: np.ndarray, points: np.ndarray, weights: np.ndarray, eps: float = 0.0,
+    smoothing_length: float = 0.0,
 ) -> np.ndarray:
     """Body-frame friction wrench ``(F_x, F_y, T)`` for body twists ``(v_x, v_y, w)``.
 
     ``twist`` (..., 3); ``points`` (K, 2); ``weights`` (..., K) = mu p_k. ``eps`` regularises
-    ``v/|v|`` as ``v/sqrt(|v|^2 + eps^2)`` (0: exact Coulomb, zero at rest). Reference
-    implementation in numpy; the simulator's kernel computes the same sum.
+    ``v/|v|`` as ``v/sqrt(|v|^2 + eps^2)`` (0: exact Coulomb, zero at rest);
+    ``smoothing_length`` ``l`` adds ``w^2 l^2`` under the root and the matching torque
+    ``-c_k w l^2 / sqrt(...)`` (the simulator's cell-extent smoothing, ``physics.py``). Reference
+    implementation in numpy; the simulator's kernel computes the same sum (``-grad D``).
     """
     twist = np.asarray(twist, float)
     vx = twist[..., 0:1] - twist[..., 2:3] * points[:, 1]
     vy = twist[..., 1:2] + twist[..., 2:3] * points[:, 0]
-    s = np.sqrt(vx * vx + vy * vy + eps * eps)
+    w = twist[..., 2:3]
+    s = np.sqrt(vx * vx + vy * vy + eps * eps + (w * smoothing_length) ** 2)
     s = np.where(s > 0, s, np.inf)
     ux, uy = vx / s, vy / s
     fx = -(weights * ux).sum(-1)
     fy = -(weights * uy).sum(-1)
-    tz = -(weights * (points[:, 0] * uy - points[:, 1] * ux)).sum(-1)
+    tz = -(weights * (points[:, 0] * uy - points[:, 1] * ux + w * smoothing_length**2 / s)).sum(-1)
     return np.stack([fx, fy, tz], axis=-1)
 
 

@@ -100,7 +100,8 @@ def make_body(vertices: Any, density: float = 200.0, names: tuple[str, ...] = ()
         raise ValueError("body vertices must be finite")
     if not (isinstance(density, (int, float)) and np.isfinite(density) and density > 0):
         raise ValueError(f"body density must be a positive number, got {density!r}")
-    area, c, _ = _polygon_props(v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        area, c, _ = _polygon_props(v)
     if abs(area) < 1e-12:
         raise ValueError("body polygon is degenerate (zero area)")
     if area < 0:

@@ -10,11 +10,16 @@ body-frame wrench ``f`` (from the fingers, held over the control period) and
 with ``v_k = v + w x r_k`` the velocity of cell k, ``c_k = mu p_k``, ``S = diag(s_F, s_F, s_T)``
 the ``paper`` preset's scales (1 otherwise). This is backward Euler on the friction: its optimality
 condition is ``M (v+ - v) = h (f + S F(v+))`` with ``F = -grad D`` the friction wrench. The
-minimiser is found by Newton's method with backtracking (a smooth strictly convex problem), so
+minimiser is found by Newton's method with backtracking (a smooth strictly convex problem). For
+second-order accuracy the step is the implicit midpoint rule: a backward-Euler solve over h/2 to
+the midpoint twist ``u``, then ``v+ = 2u - v``, with the frame frozen at the predicted mid-step
+orientation. Hence
 
-- below the friction limit the object stays put: ``v+`` is of order ``eps`` (creep), no chatter;
+- below the friction limit the object stays put: when the half-step lands on the stick branch
+  (cell speeds below ``20 eps``) the second half is a backward-Euler step too, and a result in the
+  regularised creep range (below ``2 eps``) is set to rest, as exact Coulomb friction gives;
 - above it, it slides with the right deceleration (the step is exact for constant sliding);
-- friction never adds energy: ``F(v+) . v+ <= 0`` at every step.
+- friction never adds energy: the work per step is ``h F(u) . u <= 0``.
 
 ``l = alpha sqrt(cell area)`` smooths ``v/|v|`` over a cell's extent near a centre of rotation
 (quadrature accuracy, see ``friction.py``). Pose is advanced with the trapezoid rule. The kernel is
@@ -68,7 +73,8 @@ def _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2, ma
     x0, x1, x2 = vx, vy, w
     K = rx.shape[0]
     it = 0
-    for it in range(1, max_iter + 1):
+    for _k in range(max_iter):
+        it += 1
         g0 = mx * (x0 - sx)
         g1 = mx * (x1 - sy)
         g2 = mw * (x2 - sw)
@@ -133,6 +139,7 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2,
         if rr > radius:
             radius = rr
     stick_speed = 20.0 * math.sqrt(eps2)
+    rest_speed = 2.0 * math.sqrt(eps2)
     inertia_b = inertia[b]
     mx = m / sF[b]
     mw = inertia_b / sT[b]
@@ -164,6 +171,11 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2,
                                                  u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx, ry,
                                                  c, hh, l2, eps2, max_iter, tol)
             it += it2
+            if abs(x0) + abs(x1) + abs(x2) * radius < rest_speed:
+                # regularised creep below the limit: the exact Coulomb solution is rest
+                x0 = 0.0
+                x1 = 0.0
+                x2 = 0.0
         else:
             x0 = 2.0 * u0 - vx
             x1 = 2.0 * u1 - vy
