@@ -14,7 +14,8 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import GRAVITY, cell_weights, polygon_quadrature
-from .physics import integrate
+from .physics import PARALLEL_MIN_BATCH, integrate
+from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial
 from .presets import draw_friction
 
 POS_SCALE = 0.1  # m
@@ -91,6 +92,15 @@ class CoopPushCore:
         self._scale_pos = np.array([POS_SCALE, POS_SCALE])
         self._onehot = np.eye(N)
         self._Lobs = np.concatenate([cfg.grasp.points / POS_SCALE, cfg.grasp.normals], axis=1)
+        self._action_shape = (B, N, 2)
+        self._f_max = np.inf if cfg.f_max is None else float(cfg.f_max)
+        self._use_term = cfg.termination is not None
+        self._term = (np.inf, np.inf) if cfg.termination is None else (
+            float(cfg.termination["pos"]), float(cfg.termination["theta"]))
+        rw = cfg.reward_weights
+        self._weights = np.array([rw["pos"], rw["theta"], rw["force"], rw["termination"]])
+        self._obs_scales = np.array([POS_SCALE, THETA_SCALE, VEL_SCALE, OMEGA_SCALE, ACC_SCALE])
+        self._qd, self._dqd, self._ddqd = np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3))
 
     # ------------------------------------------------------------------ seeding and reset
     def seed(self, seed: int | None) -> None:
@@ -124,6 +134,8 @@ class CoopPushCore:
             self.inertia[i] = cfg.body.inertia * d.mass_scale
             self.mu[i] = d.mu
             self.cw[i] = d.mu * cell_weights(d.field, self.quad, m * GRAVITY)
+            if not (np.all(self.cw[i] >= 0) and np.isfinite(self.cw[i]).all()):
+                raise RuntimeError(f"pressure draw of env {i} is not non-negative: {d.field}")
             self.sF[i], self.sT[i] = d.force_scale, d.torque_scale
             self.mu_f_true[i] = cfg.mu_f * d.mu_f_scale
             self.fields[i] = d.field
@@ -153,32 +165,58 @@ class CoopPushCore:
         Environments already done are stepped too (callers reset them); see ``done``.
         Returns ``obs (B, N, obs_dim), reward (B,), terminated (B,), truncated (B,), info``.
         """
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs, self.n_fingers, 2):
-            raise ValueError(f"actions must have shape {(self.num_envs, self.n_fingers, 2)}, "
-                             f"got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions must be finite (got NaN or inf)")
-        return self.step_forces(self.action_to_forces(a))
+        a = self._check_actions(actions)
+        return self._advance(a, self.cfg.action_mode == "normalized")
 
     def step_forces(self, forces: np.ndarray):
         """Like :meth:`step` with finger forces ``(F_n, F_t)`` (B, N, 2) in newtons; ``F_n`` is
         clipped to [0, F_max] and ``F_t`` to the true friction cone ``|F_t| <= mu_f F_n`` (the
         finger slips beyond it)."""
-        f = np.array(forces, dtype=float)
-        hi = np.inf if self.cfg.f_max is None else self.cfg.f_max
-        np.clip(f[..., 0], 0.0, hi, out=f[..., 0])
-        lim = self.mu_f_true[:, None] * f[..., 0]
-        np.clip(f[..., 1], -lim, lim, out=f[..., 1])
-        self.forces = f
-        fb = f.reshape(self.num_envs, -1) @ self.W.T  # (B, 3) body-frame wrench
-        integrate(self.q, self.v, np.ascontiguousarray(fb), self.mass, self.inertia, self._rx,
-                  self._ry, self.cw, self.sF, self.sT, self.cfg.physics_dt, self.cfg.n_substeps,
-                  self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER, NEWTON_TOL, self.friction,
-                  self.friction_power, self.newton_iters)
-        self.t += self.cfg.control_dt
+        return self._advance(self._check_actions(forces), False)
+
+    def _check_actions(self, actions: np.ndarray) -> np.ndarray:
+        a = np.asarray(actions)
+        if a.shape != self._action_shape:
+            raise ValueError(f"actions must have shape {self._action_shape}, got {a.shape}")
+        if a.dtype.kind not in "fiub":
+            raise TypeError(f"actions must be real numbers, got dtype {a.dtype}")
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (got NaN or inf)")
+        return a
+
+    def _advance(self, a: np.ndarray, normalized: bool):
+        cfg, B = self.cfg, self.num_envs
+        par = B >= PARALLEL_MIN_BATCH
+        forces = np.empty((B, self.n_fingers, 2))
+        fb = np.empty((B, 3))
+        (forces_parallel if par else forces_serial)(
+            a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb)
+        self.forces = forces
+        integrate(self.q, self.v, fb, self.mass, self.inertia, self._rx, self._ry, self.cw,
+                  self.sF, self.sT, cfg.physics_dt, cfg.n_substeps, self._l2, FRICTION_EPS**2,
+                  NEWTON_MAX_ITER, NEWTON_TOL, self.friction, self.friction_power, self.newton_iters)
+        self.t += cfg.control_dt
         self.steps += 1
-        return self._post_step()
+        obs = np.empty((B, self.n_fingers, self.obs_dim), dtype=np.float32)
+        reward, ep, eth, maxfn = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
+        terminated, truncated = np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
+        (post_parallel if par else post_serial)(
+            self.q, self.v, forces, self.params, self.t, self.steps, cfg.max_cycles,
+            self._use_term, self._term[0], self._term[1], self._weights, cfg.force_scale,
+            self._obs_scales, self._Lobs, obs, reward, terminated, truncated, ep, eth, maxfn,
+            self._qd, self._dqd, self._ddqd)
+        self.done = terminated | truncated
+        info = {
+            "pos_err": ep,
+            "theta_err": eth,
+            "max_normal": maxfn,
+            "normal_forces": forces[..., 0].copy(),
+            "tangential_forces": forces[..., 1].copy(),
+            "friction_power": self.friction_power.copy(),
+            "time": self.t.copy(),
+        }
+        return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ task
     def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -192,6 +230,7 @@ class CoopPushCore:
         return ep, wrap_angle(self.q[:, 2] - qd[:, 2])
 
     def _post_step(self):
+        """numpy reference of the compiled post-step (tests compare the two)."""
         cfg = self.cfg
         qd, dqd, ddqd = self.reference()
         ep_vec = self.q[:, :2] - qd[:, :2]

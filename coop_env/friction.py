@@ -105,18 +105,20 @@ def random_pressure(
 ) -> PressureField:
     """A random smooth positive pressure field whose centre of pressure is at ``centre``
     (default: the centroid, as for a rigid body resting on the table). ``strength`` scales the
-    log-polynomial coefficients; the field is redrawn weaker until it is positive everywhere."""
+    log-polynomial coefficients; the field is redrawn weaker (and an unreachable centre moved
+    towards the centroid) until it is positive everywhere; uniform pressure is the last resort."""
     centre = np.zeros(2) if centre is None else np.asarray(centre, float)
     scale = body.radius
     c = rng.normal(0.0, strength, size=5) * np.array([1.0, 1.0, 0.7, 0.7, 0.7])
-    for _ in range(30):
-        base = PressureField(c, np.zeros(2), scale)
-        g = base.density(quad.points)
+    for attempt in range(40):
+        if attempt and attempt % 10 == 0:
+            centre = 0.5 * centre  # an offset the polygon cannot carry positively: move it in
+        g = PressureField(c, np.zeros(2), scale).density(quad.points)
         lam = _centre_tilt(g, quad, centre)
         if np.all(1.0 + body.vertices @ lam > 0.05) and np.all(1.0 + quad.points @ lam > 0.05):
             return PressureField(c, lam, scale)
         c = 0.7 * c
-    return PressureField(np.zeros(5), _centre_tilt(np.ones(quad.n_cells), quad, centre), scale)
+    return uniform_pressure(body)
 
 
 def friction_wrench(

@@ -7,7 +7,7 @@ Every draw comes from the environment's own seeded generator.
 | ``none`` | uniform | 0.5 | |
 | ``paper`` | uniform | 0.5 | friction force scaled by ``s_F``, torque by ``s_T``, each ~ U[0.5, 1.5] |
 | ``pressure`` | random smooth field, centre under the centroid | U[0.3, 0.7] | |
-| ``hard`` | random field, centre offset up to 20 % of the body radius | U[0.3, 0.7] | finger friction and mass x U[0.8, 1.2] |
+| ``hard`` | random field, centre offset <= 20 % of radius | U[0.3, 0.7] | finger friction, mass x U[0.8, 1.2] |
 """
 
 from __future__ import annotations

@@ -1,0 +1,178 @@
+"""Compiled per-step task arithmetic: action mapping, reference evaluation, errors, reward,
+termination and observations, fused into two numba calls per control step.
+
+Written with numba because at B = 1 the ~40 small numpy operations of the same arithmetic cost
+about 100 us per step, several times the physics; ``trajectories.evaluate`` and
+``CoopPushCore._observations`` hold the numpy reference these kernels are tested against.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from .trajectories import AMP, C0, C1, D, FREQ, N_SIN, PHASE, T_BLEND
+
+PI = math.pi
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    return (a + PI) % (2.0 * PI) - PI
+
+
+@njit(cache=True)
+def _reference_env(params, t, b, qd, dqd, ddqd):
+    tb = t[b]
+    for ax in range(3):
+        p = params[b, ax]
+        q = p[C0] + p[C1] * tb
+        dq = p[C1]
+        ddq = 0.0
+        for j in range(N_SIN):
+            a, w = p[AMP + j], p[FREQ + j]
+            arg = w * tb + p[PHASE + j]
+            sn, cs = math.sin(arg), math.cos(arg)
+            q += a * sn
+            dq += a * w * cs
+            ddq -= a * w * w * sn
+        T = p[T_BLEND]
+        if T > 0.0:
+            u = tb / T
+            if u >= 1.0:
+                q += p[D]
+            elif u > 0.0:
+                q += p[D] * (10 * u**3 - 15 * u**4 + 6 * u**5)
+                dq += p[D] * (30 * u**2 - 60 * u**3 + 30 * u**4) / T
+                ddq += p[D] * (60 * u - 180 * u**2 + 120 * u**3) / (T * T)
+        qd[b, ax] = q
+        dqd[b, ax] = dq
+        ddqd[b, ax] = ddq
+
+
+@njit(cache=True)
+def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
+    N = actions.shape[1]
+    fb[b, 0] = 0.0
+    fb[b, 1] = 0.0
+    fb[b, 2] = 0.0
+    for i in range(N):
+        a0, a1 = actions[b, i, 0], actions[b, i, 1]
+        if normalized:
+            a0 = min(1.0, max(-1.0, a0))
+            a1 = min(1.0, max(-1.0, a1))
+            fn = f_max * 0.5 * (a0 + 1.0)
+            ft = a1 * mu_f * fn
+        else:
+            fn = min(f_max, max(0.0, a0))
+            ft = a1
+        lim = mu_f_true[b] * fn
+        ft = min(lim, max(-lim, ft))
+        forces[b, i, 0] = fn
+        forces[b, i, 1] = ft
+        for r in range(3):
+            fb[b, r] += W[r, 2 * i] * fn + W[r, 2 * i + 1] * ft
+
+
+@njit(cache=True, parallel=True)
+def forces_parallel(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
+    for b in prange(actions.shape[0]):
+        _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
+
+
+@njit(cache=True)
+def forces_serial(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
+    for b in range(actions.shape[0]):
+        _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
+
+
+@njit(cache=True)
+def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+              weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+              maxfn, qd, dqd, ddqd):
+    _reference_env(params, t, b, qd, dqd, ddqd)
+    N = forces.shape[1]
+    ex0 = q[b, 0] - qd[b, 0]
+    ey0 = q[b, 1] - qd[b, 1]
+    e = math.sqrt(ex0 * ex0 + ey0 * ey0)
+    th = q[b, 2]
+    et = _wrap(th - qd[b, 2])
+    m = 0.0
+    for i in range(N):
+        if forces[b, i, 0] > m:
+            m = forces[b, i, 0]
+    finite = True
+    for k in range(3):
+        if not (math.isfinite(q[b, k]) and math.isfinite(v[b, k])):
+            finite = False
+    term = not finite
+    if use_term and (e > term_pos or abs(et) > term_theta):
+        term = True
+    r = (weights[0] * math.exp(-e / 0.05) + weights[1] * math.exp(-abs(et) / 0.2)
+         - weights[2] * m / force_scale)
+    if term:
+        r -= weights[3]
+    ep[b] = e
+    eth[b] = et
+    maxfn[b] = m
+    reward[b] = r
+    terminated[b] = term
+    truncated[b] = (steps[b] >= max_cycles) and not term
+    # observations (object frame, scaled)
+    c, s = math.cos(th), math.sin(th)
+    ps, ts, vs, ws, acs = scales[0], scales[1], scales[2], scales[3], scales[4]
+    evx0 = v[b, 0] - dqd[b, 0]
+    evy0 = v[b, 1] - dqd[b, 1]
+    sh0 = (c * ex0 + s * ey0) / ps
+    sh1 = (-s * ex0 + c * ey0) / ps
+    sh2 = et / ts
+    sh3 = (c * evx0 + s * evy0) / vs
+    sh4 = (-s * evx0 + c * evy0) / vs
+    sh5 = (v[b, 2] - dqd[b, 2]) / ws
+    sh6 = (c * dqd[b, 0] + s * dqd[b, 1]) / vs
+    sh7 = (-s * dqd[b, 0] + c * dqd[b, 1]) / vs
+    sh8 = dqd[b, 2] / ws
+    sh9 = (c * ddqd[b, 0] + s * ddqd[b, 1]) / acs
+    sh10 = (-s * ddqd[b, 0] + c * ddqd[b, 1]) / acs
+    sh11 = ddqd[b, 2] / acs
+    for i in range(N):
+        o = obs[b, i]
+        o[0] = sh0
+        o[1] = sh1
+        o[2] = sh2
+        o[3] = sh3
+        o[4] = sh4
+        o[5] = sh5
+        o[6] = sh6
+        o[7] = sh7
+        o[8] = sh8
+        o[9] = sh9
+        o[10] = sh10
+        o[11] = sh11
+        o[12] = c
+        o[13] = s
+        for k in range(4):
+            o[14 + k] = Lobs[i, k]
+        for k in range(N):
+            o[18 + k] = 1.0 if k == i else 0.0
+
+
+@njit(cache=True, parallel=True)
+def post_parallel(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                  maxfn, qd, dqd, ddqd):
+    for b in prange(q.shape[0]):
+        _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                  maxfn, qd, dqd, ddqd)
+
+
+@njit(cache=True)
+def post_serial(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                maxfn, qd, dqd, ddqd):
+    for b in range(q.shape[0]):
+        _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                  maxfn, qd, dqd, ddqd)

@@ -1,0 +1,61 @@
+"""Batched core: compiled task kernels against their numpy reference, batch/single equivalence,
+pressure draws."""
+
+import numpy as np
+import pytest
+
+from coop_env import CoopPushCore
+
+TASKS = ["paper", "circle", "figure8", "line", "random", "hold"]
+
+
+@pytest.mark.parametrize("B", [1, 70])  # serial and parallel kernels
+@pytest.mark.parametrize("task", TASKS)
+def test_compiled_post_step_matches_numpy_reference(B, task):
+    core = CoopPushCore(B, task=task, preset="hard")
+    core.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        obs, rew, term, trunc, info = core.step(rng.uniform(-1, 1, (B, 3, 2)))
+        obs2, rew2, term2, trunc2, info2 = core._post_step()
+        np.testing.assert_allclose(obs, obs2, rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(rew, rew2, rtol=1e-10, atol=1e-10)
+        np.testing.assert_array_equal(term, term2)
+        np.testing.assert_array_equal(trunc, trunc2)
+        for k in ("pos_err", "theta_err", "max_normal"):
+            np.testing.assert_allclose(info[k], info2[k], rtol=1e-10, atol=1e-12)
+
+
+def test_env_zero_of_a_batch_equals_single_env_with_same_seed():
+    single, batch = CoopPushCore(1, task="random"), CoopPushCore(5, task="random")
+    o1, o5 = single.reset(seed=9), batch.reset(seed=9)
+    np.testing.assert_array_equal(o1[0], o5[0])
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        a = rng.uniform(-1, 1, (5, 3, 2))
+        r1 = single.step(a[:1])
+        r5 = batch.step(a)
+        np.testing.assert_array_equal(r1[0][0], r5[0][0])
+        assert r1[1][0] == r5[1][0]
+    np.testing.assert_array_equal(single.state()[0], batch.state()[0])
+
+
+@pytest.mark.parametrize("preset", ["pressure", "hard"])
+def test_pressure_draws_are_nonnegative_with_centre_where_asked(preset):
+    core = CoopPushCore(2000, preset=preset, task="line")
+    core.reset(seed=0)
+    assert (core.cw >= 0).all()
+    cop = (core.cw @ core.quad.points) / core.cw.sum(1, keepdims=True)
+    if preset == "pressure":
+        np.testing.assert_allclose(cop, 0.0, atol=1e-10)
+    else:
+        assert np.linalg.norm(cop, axis=1).max() <= 0.2 * core.body.radius + 1e-9
+        assert np.linalg.norm(cop, axis=1).max() > 0.05 * core.body.radius
+    assert core.mu.min() >= 0.3 and core.mu.max() <= 0.7
+
+
+def test_force_mode_clips_to_cone_and_limits():
+    core = CoopPushCore(1, action_mode="force", f_max=30.0)
+    core.reset(seed=0)
+    core.step_forces(np.array([[[50.0, 100.0], [-3.0, 1.0], [10.0, -20.0]]]))
+    np.testing.assert_allclose(core.forces[0], [[30.0, 24.0], [0.0, 0.0], [10.0, -8.0]])
