@@ -15,8 +15,8 @@ from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import GRAVITY, cell_weights, polygon_quadrature
 from .physics import PARALLEL_MIN_BATCH, integrate
-from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial
 from .presets import draw_friction
+from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial
 
 POS_SCALE = 0.1  # m
 THETA_SCALE = 0.5  # rad

@@ -12,7 +12,7 @@ import math
 
 from numba import njit, prange
 
-from .trajectories import AMP, C0, C1, D, FREQ, N_SIN, PHASE, T_BLEND
+from .trajectories import AMP, C0, C1, FREQ, N_SIN, PHASE, T_BLEND, D
 
 PI = math.pi
 
