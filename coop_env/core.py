@@ -14,7 +14,7 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import GRAVITY, cell_weights, polygon_quadrature
-from .physics import PARALLEL_MIN_BATCH, integrate
+from .physics import PARALLEL_MIN_BATCH, integrate, stick_hull
 from .presets import draw_friction
 from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial
 
@@ -84,6 +84,7 @@ class CoopPushCore:
         self.sT = np.ones(B)
         self.mu_f_true = np.full(B, cfg.mu_f)
         self.fields: list[Any] = [None] * B
+        self._stick = np.zeros((B, 6))
         # diagnostics of the last step
         self.friction = np.zeros((B, 3))
         self.friction_power = np.zeros(B)
@@ -139,6 +140,7 @@ class CoopPushCore:
             self.sF[i], self.sT[i] = d.force_scale, d.torque_scale
             self.mu_f_true[i] = cfg.mu_f * d.mu_f_scale
             self.fields[i] = d.field
+        self._stick = stick_hull(self._rx, self._ry, self.cw, self.sF, self.sT)
         return self.observations()
 
     # ------------------------------------------------------------------ stepping
@@ -194,7 +196,7 @@ class CoopPushCore:
             a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb)
         self.forces = forces
         integrate(self.q, self.v, fb, self.mass, self.inertia, self._rx, self._ry, self.cw,
-                  self.sF, self.sT, cfg.physics_dt, cfg.n_substeps, self._l2, FRICTION_EPS**2,
+                  self.sF, self.sT, self._stick, cfg.physics_dt, cfg.n_substeps, self._l2, FRICTION_EPS**2,
                   NEWTON_MAX_ITER, NEWTON_TOL, self.friction, self.friction_power, self.newton_iters)
         self.t += cfg.control_dt
         self.steps += 1
@@ -298,7 +300,7 @@ class CoopPushCore:
 
     # ------------------------------------------------------------------ snapshot
     _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
-                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power")
+                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick")
 
     def get_snapshot(self) -> dict[str, Any]:
         return {k: getattr(self, k).copy() for k in self._STATE_ATTRS}

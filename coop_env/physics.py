@@ -55,82 +55,104 @@ def _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2):
     return x0, x1, x2
 
 
-@njit(cache=True, fastmath=False)
-def _dissipation(x0, x1, x2, rx, ry, c, l2, eps2):
+@njit(cache=True, fastmath=True)
+def _dissipation_terms(x0, x1, x2, rx, ry, c, l2, eps2):
+    """``D(x)``, its gradient and Hessian (upper triangle) at twist ``x`` (one pass over cells).
+    ``fastmath`` lets the cell loop vectorise (the sums are reassociated)."""
     K = rx.shape[0]
     e = eps2 + x2 * x2 * l2
-    acc = 0.0
+    zl = x2 * l2
+    fd = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    H00 = 0.0
+    H11 = 0.0
+    H22 = 0.0
+    H01 = 0.0
+    H02 = 0.0
+    H12 = 0.0
     for k in range(K):
         ux = x0 - x2 * ry[k]
         uy = x1 + x2 * rx[k]
-        acc += c[k] * (math.sqrt(ux * ux + uy * uy + e))
-    return acc
+        a = ux * ux + uy * uy + e
+        phi = math.sqrt(a)
+        ck = c[k]
+        fd += ck * phi
+        iphi = ck / phi
+        # gradient J^T z / phi, J = [[1, 0, -ry], [0, 1, rx], [0, 0, l]], z = J x
+        gt = -ry[k] * ux + rx[k] * uy + zl
+        g0 += iphi * ux
+        g1 += iphi * uy
+        g2 += iphi * gt
+        # Hessian J^T (I/phi - z z^T / phi^3) J
+        i3 = iphi / a
+        H00 += iphi - i3 * ux * ux
+        H11 += iphi - i3 * uy * uy
+        H01 -= i3 * ux * uy
+        H02 -= iphi * ry[k] + i3 * ux * gt
+        H12 += iphi * rx[k] - i3 * uy * gt
+        H22 += iphi * (ry[k] * ry[k] + rx[k] * rx[k] + l2) - i3 * gt * gt
+    return fd, g0, g1, g2, H00, H01, H02, H11, H12, H22
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True)
+def _objective(x0, x1, x2, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2):
+    fd, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _dissipation_terms(x0, x1, x2, rx, ry, c, l2,
+                                                                      eps2)
+    f = 0.5 * (mx * ((x0 - sx) ** 2 + (x1 - sy) ** 2) + mw * (x2 - sw) ** 2) + h * fd
+    return (f, mx * (x0 - sx) + h * g0, mx * (x1 - sy) + h * g1, mw * (x2 - sw) + h * g2,
+            mx + h * H00, h * H01, h * H02, mx + h * H11, h * H12, mw + h * H22)
+
+
+@njit(cache=True)
 def _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2, max_iter, tol):
-    """Newton solve of the backward-Euler friction step; returns (v+, iterations)."""
+    """Newton solve of the backward-Euler friction step from the start ``(vx, vy, w)``, with
+    Armijo backtracking; each accepted step costs one pass over the cells. Returns
+    ``(v+, passes)``."""
     x0, x1, x2 = vx, vy, w
-    K = rx.shape[0]
-    it = 0
-    for _k in range(max_iter):
-        it += 1
-        g0 = mx * (x0 - sx)
-        g1 = mx * (x1 - sy)
-        g2 = mw * (x2 - sw)
-        H00 = mx
-        H11 = mx
-        H22 = mw
-        H01 = 0.0
-        H02 = 0.0
-        H12 = 0.0
-        e = eps2 + x2 * x2 * l2
-        zl = x2 * l2
-        fd = 0.0
-        for k in range(K):
-            ux = x0 - x2 * ry[k]
-            uy = x1 + x2 * rx[k]
-            a = ux * ux + uy * uy + e
-            phi = math.sqrt(a)
-            ck = h * c[k]
-            fd += ck * phi
-            iphi = ck / phi
-            # gradient J^T z / phi, J = [[1, 0, -ry], [0, 1, rx], [0, 0, l]], z = J x
-            gt = -ry[k] * ux + rx[k] * uy + zl
-            g0 += iphi * ux
-            g1 += iphi * uy
-            g2 += iphi * gt
-            # Hessian J^T (I/phi - z z^T / phi^3) J
-            i3 = iphi / a
-            H00 += iphi - i3 * ux * ux
-            H11 += iphi - i3 * uy * uy
-            H01 += -i3 * ux * uy
-            H02 += iphi * (-ry[k]) - i3 * ux * gt
-            H12 += iphi * rx[k] - i3 * uy * gt
-            H22 += iphi * (ry[k] * ry[k] + rx[k] * rx[k] + l2) - i3 * gt * gt
+    f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _objective(x0, x1, x2, sx, sy, sw, mx, mw, rx,
+                                                             ry, c, h, l2, eps2)
+    it = 1
+    while it < max_iter:
         d0, d1, d2 = _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2)
         dec = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement squared
         if dec <= tol:
             break
-        f0 = 0.5 * (mx * ((x0 - sx) ** 2 + (x1 - sy) ** 2) + mw * (x2 - sw) ** 2) + fd
         t = 1.0
-        for _ in range(30):
+        while True:
             y0 = x0 + t * d0
             y1 = x1 + t * d1
             y2 = x2 + t * d2
-            f1 = 0.5 * (mx * ((y0 - sx) ** 2 + (y1 - sy) ** 2) + mw * (y2 - sw) ** 2)
-            f1 += h * _dissipation(y0, y1, y2, rx, ry, c, l2, eps2)
-            if f1 <= f0 - 0.25 * t * dec:
+            r = _objective(y0, y1, y2, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2)
+            it += 1
+            if r[0] <= f - 0.25 * t * dec or t < 1e-9 or it >= max_iter:
                 break
             t *= 0.5
-        x0 = x0 + t * d0
-        x1 = x1 + t * d1
-        x2 = x2 + t * d2
+        x0, x1, x2 = y0, y1, y2
+        f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = r
     return x0, x1, x2, it
 
 
+@njit(cache=True, inline="always")
+def _sticks(fx, fy, tz, st):
+    """Exact sufficient test that the applied body wrench ``f`` is inside the (scaled) limit
+    set: the convex hull of the pure-translation disk ``{(F, c x F) : |F| <= F_lim}`` and the
+    pure-rotation wrenches ``+-P``. ``st = (F_lim, c_x, c_y, P_x, P_y, P_t)``."""
+    flim, cx, cy, px, py, pt = st[0], st[1], st[2], st[3], st[4], st[5]
+    ts = tz - (cx * fy - cy * fx)  # shear the disk flat
+    ps = pt - (cx * py - cy * px)
+    lam = abs(ts) / ps
+    if lam >= 1.0:
+        return False
+    sg = 1.0 if ts >= 0.0 else -1.0
+    dx = (fx - sg * lam * px) / (1.0 - lam)
+    dy = (fy - sg * lam * py) / (1.0 - lam)
+    return dx * dx + dy * dy <= flim * flim * (1.0 - 1e-9)
+
+
 @njit(cache=True, fastmath=False)
-def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                    max_iter, tol, fric, power, iters):
     m = mass[b]
     radius = 0.0
@@ -146,8 +168,17 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2,
     c = cw[b]
     pmax = -np.inf
     itmax = 0
+    at_rest_inside = _sticks(fb[b, 0], fb[b, 1], fb[b, 2], stick[b])
     for _ in range(n_sub):
         vwx, vwy, w = v[b, 0], v[b, 1], v[b, 2]
+        if at_rest_inside and vwx == 0.0 and vwy == 0.0 and w == 0.0:
+            # at rest under a wrench the friction can hold: exact Coulomb answer, no solve
+            fric[b, 0] = -fb[b, 0]
+            fric[b, 1] = -fb[b, 1]
+            fric[b, 2] = -fb[b, 2]
+            if pmax < 0.0:
+                pmax = 0.0
+            continue
         th = q[b, 2] + 0.5 * h * w  # frozen frame at the predicted mid-step orientation
         ct = math.cos(th)
         st = math.sin(th)
@@ -200,30 +231,48 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2,
 
 
 @njit(cache=True)
-def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                       max_iter, tol, fric, power, iters):
     for b in range(q.shape[0]):
-        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                        max_iter, tol, fric, power, iters)
 
 
 @njit(cache=True, parallel=True)
-def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                         max_iter, tol, fric, power, iters):
     for b in prange(q.shape[0]):
-        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                        max_iter, tol, fric, power, iters)
 
 
 PARALLEL_MIN_BATCH = 64
 
 
-def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2,
+def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
               max_iter, tol, fric, power, iters) -> None:
     """Advance poses ``q`` (B, 3) and world velocities ``v`` (B, 3) in place over ``n_sub``
     physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3). Writes the last
     step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
-    substeps ``power`` (B,), and the largest Newton iteration count ``iters`` (B,)."""
+    substeps ``power`` (B,), and the largest count of cell passes ``iters`` (B,). ``stick``
+    (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``)."""
     fn = _integrate_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _integrate_serial
-    fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, h, n_sub, l2, eps2, max_iter, tol,
+    fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2, max_iter, tol,
        fric, power, iters)
+
+
+def stick_hull(rx: np.ndarray, ry: np.ndarray, cw: np.ndarray, sF: np.ndarray,
+               sT: np.ndarray) -> np.ndarray:
+    """Per-env ``(F_lim, c_x, c_y, P_x, P_y, P_t)`` of the scaled limit set ``S LS`` used by the
+    at-rest test: ``F_lim = sum c_k``, ``c`` the centre of pressure, ``P`` the friction wrench
+    magnitude of pure rotation about the centroid (``sum c_k (-z x r_k / |r_k|, |r_k|)``)."""
+    r = np.hypot(rx, ry)
+    r = np.where(r > 0, r, np.inf)
+    flim = cw.sum(1)
+    cx = (cw * rx).sum(1) / flim
+    cy = (cw * ry).sum(1) / flim
+    px = (cw * (-ry / r)).sum(1)
+    py = (cw * (rx / r)).sum(1)
+    pt = (cw * np.hypot(rx, ry)).sum(1)
+    ratio = sT / sF
+    return np.stack([sF * flim, cx * ratio, cy * ratio, sF * px, sF * py, sT * pt], axis=1)
