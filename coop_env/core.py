@@ -26,10 +26,16 @@ ACC_SCALE = 1.0
 FRICTION_EPS = 1e-5  # m/s, regularisation of v/|v| (creep speed below the limit ~ 0.6 eps)
 CELL_SMOOTHING = 0.3  # l = alpha sqrt(cell area)
 NEWTON_MAX_ITER = 40
-NEWTON_TOL = 1e-14
+NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocity (1e-10: mm drift in 2 s)
 STATE_BASE = 16
 
 __all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE"]
+
+
+def _check_seed(seed: Any) -> None:
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                             or seed < 0):
+        raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -106,11 +112,21 @@ class CoopPushCore:
     # ------------------------------------------------------------------ seeding and reset
     def seed(self, seed: int | None) -> None:
         """Reseed every environment's generator from ``seed``."""
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
-                                 or seed < 0):
-            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        _check_seed(seed)
         ss = np.random.SeedSequence(None if seed is None else int(seed))
         self._rngs = [np.random.default_rng(s) for s in ss.spawn(self.num_envs)]
+
+    def seed_envs(self, seeds: Any, env_ids: Any = None) -> None:
+        """Reseed env ``env_ids[j]`` (default all) as a single env reset with ``seeds[j]``:
+        ``SeedSequence(seeds[j]).spawn(1)[0]`` (Gymnasium vector envs use ``seed + i``)."""
+        ids = list(range(self.num_envs)) if env_ids is None else [int(i) for i in env_ids]
+        seeds = list(seeds)
+        if len(seeds) != len(ids):
+            raise ValueError(f"seeds must have one entry per env ({len(ids)}), got {len(seeds)}")
+        for i, s in zip(ids, seeds):
+            _check_seed(s)
+            self._rngs[i] = np.random.default_rng(np.random.SeedSequence(
+                None if s is None else int(s)).spawn(1)[0])
 
     def reset(self, seed: int | None = None, env_ids: Any = None) -> np.ndarray:
         """Reset ``env_ids`` (default all); ``seed`` reseeds all generators first. Returns the

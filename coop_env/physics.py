@@ -37,7 +37,7 @@ from numba import njit, prange
 __all__ = ["integrate"]
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, error_model="numpy", fastmath=False, inline="always")
 def _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2):
     # Cholesky of a symmetric positive-definite 3x3, returns -H^-1 g
     l00 = math.sqrt(H00)
@@ -55,7 +55,7 @@ def _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2):
     return x0, x1, x2
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, error_model="numpy", fastmath=True)
 def _dissipation_terms(x0, x1, x2, rx, ry, c, l2, eps2):
     """``D(x)``, its gradient and Hessian (upper triangle) at twist ``x`` (one pass over cells).
     ``fastmath`` lets the cell loop vectorise (the sums are reassociated)."""
@@ -96,24 +96,24 @@ def _dissipation_terms(x0, x1, x2, rx, ry, c, l2, eps2):
     return fd, g0, g1, g2, H00, H01, H02, H11, H12, H22
 
 
-@njit(cache=True)
-def _objective(x0, x1, x2, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2):
-    fd, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _dissipation_terms(x0, x1, x2, rx, ry, c, l2,
-                                                                      eps2)
+@njit(cache=True, error_model="numpy", inline="always")
+def _objective(x0, x1, x2, sx, sy, sw, mx, mw, h, dt):
+    """Objective, gradient and Hessian from the dissipation terms ``dt`` at ``x``."""
+    fd, g0, g1, g2, H00, H01, H02, H11, H12, H22 = dt
     f = 0.5 * (mx * ((x0 - sx) ** 2 + (x1 - sy) ** 2) + mw * (x2 - sw) ** 2) + h * fd
     return (f, mx * (x0 - sx) + h * g0, mx * (x1 - sy) + h * g1, mw * (x2 - sw) + h * g2,
             mx + h * H00, h * H01, h * H02, mx + h * H11, h * H12, mw + h * H22)
 
 
-@njit(cache=True)
-def _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2, max_iter, tol):
-    """Newton solve of the backward-Euler friction step from the start ``(vx, vy, w)``, with
-    Armijo backtracking; each accepted step costs one pass over the cells. Returns
-    ``(v+, passes)``."""
-    x0, x1, x2 = vx, vy, w
-    f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _objective(x0, x1, x2, sx, sy, sw, mx, mw, rx,
-                                                             ry, c, h, l2, eps2)
-    it = 1
+@njit(cache=True, error_model="numpy")
+def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2,
+                       max_iter, tol):
+    """Newton solve of the backward-Euler friction step from the start ``x`` whose
+    dissipation terms ``dterms`` are known, with Armijo backtracking; each trial point costs one
+    pass over the cells. Returns ``(v+, its dissipation terms, passes)``."""
+    f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _objective(x0, x1, x2, sx, sy, sw, mx, mw, h,
+                                                             dterms)
+    it = 0
     while it < max_iter:
         d0, d1, d2 = _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2)
         dec = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement squared
@@ -124,17 +124,18 @@ def _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2, ma
             y0 = x0 + t * d0
             y1 = x1 + t * d1
             y2 = x2 + t * d2
-            r = _objective(y0, y1, y2, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2)
+            ydt = _dissipation_terms(y0, y1, y2, rx, ry, c, l2, eps2)
+            r = _objective(y0, y1, y2, sx, sy, sw, mx, mw, h, ydt)
             it += 1
             if r[0] <= f - 0.25 * t * dec or t < 1e-9 or it >= max_iter:
                 break
             t *= 0.5
-        x0, x1, x2 = y0, y1, y2
+        x0, x1, x2, dterms = y0, y1, y2, ydt
         f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = r
-    return x0, x1, x2, it
+    return x0, x1, x2, dterms, it
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _sticks(fx, fy, tz, st):
     """Exact sufficient test that the applied body wrench ``f`` is inside the (scaled) limit
     set: the convex hull of the pure-translation disk ``{(F, c x F) : |F| <= F_lim}`` and the
@@ -151,7 +152,7 @@ def _sticks(fx, fy, tz, st):
     return dx * dx + dy * dy <= flim * flim * (1.0 - 1e-9)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, error_model="numpy", fastmath=False)
 def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                    max_iter, tol, fric, power, iters):
     m = mass[b]
@@ -167,8 +168,11 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
     mw = inertia_b / sT[b]
     c = cw[b]
     pmax = -np.inf
-    itmax = 0
     at_rest_inside = _sticks(fb[b, 0], fb[b, 1], fb[b, 2], stick[b])
+    have = False
+    npass = 0
+    c0 = c1 = c2 = 0.0
+    cdt = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for _ in range(n_sub):
         vwx, vwy, w = v[b, 0], v[b, 1], v[b, 2]
         if at_rest_inside and vwx == 0.0 and vwy == 0.0 and w == 0.0:
@@ -188,19 +192,26 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
         sx = vx + hh * fb[b, 0] / m
         sy = vy + hh * fb[b, 1] / m
         sw = w + hh * fb[b, 2] / inertia_b
-        # implicit midpoint: backward Euler over h/2 to the midpoint u, then extrapolate
-        u0, u1, u2, it = _implicit_friction(vx, vy, w, sx, sy, sw, mx, mw, rx, ry, c, hh,
-                                            l2, eps2, max_iter, tol)
+        # implicit midpoint: backward Euler over h/2 to the midpoint u, then extrapolate.
+        # Newton starts from the previous substep's midpoint, whose cell pass is cached.
+        if not have:
+            c0, c1, c2 = vx, vy, w
+            cdt = _dissipation_terms(c0, c1, c2, rx, ry, c, l2, eps2)
+            npass += 1
+        u0, u1, u2, cdt, it = _implicit_friction(c0, c1, c2, cdt, sx, sy, sw, mx, mw, rx, ry, c,
+                                                 hh, l2, eps2, max_iter, tol)
+        c0, c1, c2, have = u0, u1, u2, True
         fx = m * (u0 - sx) / hh
         fy = m * (u1 - sy) / hh
         tz = inertia_b * (u2 - sw) / hh
         p = fx * u0 + fy * u1 + tz * u2
         if abs(u0) + abs(u1) + abs(u2) * radius < stick_speed:
             # stuck at the midpoint: stay on the stick branch (no extrapolated reversal)
-            x0, x1, x2, it2 = _implicit_friction(u0, u1, u2, u0 + hh * fb[b, 0] / m,
-                                                 u1 + hh * fb[b, 1] / m,
-                                                 u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx, ry,
-                                                 c, hh, l2, eps2, max_iter, tol)
+            x0, x1, x2, cdt, it2 = _implicit_friction(u0, u1, u2, cdt, u0 + hh * fb[b, 0] / m,
+                                                      u1 + hh * fb[b, 1] / m,
+                                                      u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx,
+                                                      ry, c, hh, l2, eps2, max_iter, tol)
+            c0, c1, c2 = x0, x1, x2
             it += it2
             if abs(x0) + abs(x1) + abs(x2) * radius < rest_speed:
                 # regularised creep below the limit: the exact Coulomb solution is rest
@@ -211,8 +222,7 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
             x0 = 2.0 * u0 - vx
             x1 = 2.0 * u1 - vy
             x2 = 2.0 * u2 - w
-        if it > itmax:
-            itmax = it
+        npass += it
         if p > pmax:
             pmax = p
         nwx = ct * x0 - st * x1
@@ -227,10 +237,10 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
         fric[b, 1] = fy
         fric[b, 2] = tz
     power[b] = pmax
-    iters[b] = itmax
+    iters[b] = npass
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                       max_iter, tol, fric, power, iters):
     for b in range(q.shape[0]):
@@ -238,7 +248,7 @@ def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
                        max_iter, tol, fric, power, iters)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
                         max_iter, tol, fric, power, iters):
     for b in prange(q.shape[0]):
@@ -254,7 +264,7 @@ def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, 
     """Advance poses ``q`` (B, 3) and world velocities ``v`` (B, 3) in place over ``n_sub``
     physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3). Writes the last
     step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
-    substeps ``power`` (B,), and the largest count of cell passes ``iters`` (B,). ``stick``
+    substeps ``power`` (B,), and the number of passes over the cells ``iters`` (B,). ``stick``
     (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``)."""
     fn = _integrate_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _integrate_serial
     fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2, max_iter, tol,

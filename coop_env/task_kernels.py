@@ -17,12 +17,12 @@ from .trajectories import AMP, C0, C1, FREQ, N_SIN, PHASE, T_BLEND, D
 PI = math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _wrap(a):
     return (a + PI) % (2.0 * PI) - PI
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _reference_env(params, t, b, qd, dqd, ddqd):
     tb = t[b]
     for ax in range(3):
@@ -51,7 +51,7 @@ def _reference_env(params, t, b, qd, dqd, ddqd):
         ddqd[b, ax] = ddq
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
     N = actions.shape[1]
     fb[b, 0] = 0.0
@@ -75,19 +75,19 @@ def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
             fb[b, r] += W[r, 2 * i] * fn + W[r, 2 * i + 1] * ft
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def forces_parallel(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
     for b in prange(actions.shape[0]):
         _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def forces_serial(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
     for b in range(actions.shape[0]):
         _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
               weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
               maxfn, qd, dqd, ddqd):
@@ -158,7 +158,7 @@ def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
             o[18 + k] = 1.0 if k == i else 0.0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def post_parallel(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
                   weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
                   maxfn, qd, dqd, ddqd):
@@ -168,7 +168,7 @@ def post_parallel(q, v, forces, params, t, steps, max_cycles, use_term, term_pos
                   maxfn, qd, dqd, ddqd)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def post_serial(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
                 weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
                 maxfn, qd, dqd, ddqd):

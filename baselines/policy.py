@@ -1,0 +1,364 @@
+"""The paper's planner and its ablations as policies on the coop-push environments.
+
+A policy maps what the environment returns (observations and the global ``state()``) to finger
+actions in the env's action space; it never reads the hidden friction (except ``oracle``, which
+is an upper bound by construction). The two levels of the planner (Section III):
+
+1. the NN-H-infinity generalized controller ``u_bar`` (eq. 27-29, :mod:`baselines.hinf`), world
+   frame, with the nominal mass and inertia of ``config.body``;
+2. the coordination ``G(theta) F = u_bar`` (eq. 36-37, :mod:`baselines.coordination`) with
+   ``G = coop_env.grasp_matrix(W, theta)``.
+
+| name | wrench controller | coordination | reads hidden friction |
+| --- | --- | --- | --- |
+| ``baseline`` | NN-H-inf (eq. 27-29, adaptive ``f_hat``) | minimax LP (eq. 37) | no |
+| ``pd-lp`` | ``u0`` only, no network | minimax LP | no |
+| ``oracle`` | exact linearisation, true friction, mass, inertia | minimax (true mu_f) | yes, core= |
+| ``qp`` | NN-H-inf | minimum sum of squared forces | no |
+
+Sampling (DESIGN.md erratum 8): the policy acts every ``config.control_dt`` with the forces held.
+A ``rho`` that this period cannot keep stable is refused (``ValueError`` naming rho and the
+period); the default ``rho`` is the smallest the period holds with a two-sided gain margin of
+``DEFAULT_GAIN_MARGIN`` (2, i.e. 6 dB), rounded up to three significant digits (0.345 at 10 ms).
+The margin must hold with the adaptation running and frozen, so the ablations share the
+baseline's default rho.
+
+No wind-up: whenever the coordination flags a wrench as unreachable (finite ``f_max``), the
+adaptation of that environment is frozen for the step (``anti_windup=True``, the default).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coop_env import EnvConfig, grasp_matrix, make_config
+
+from . import hinf
+from .hinf import (
+    DEFAULT_ETA,
+    DEFAULT_GAIN_MARGIN,
+    PAPER_K1,
+    PAPER_K2,
+    PAPER_Q,
+    NeuralApproximator,
+    NNHinfController,
+    check_sampling,
+    hinf_design,
+    min_stable_rho,
+)
+
+__all__ = [
+    "POLICY_NAMES",
+    "PolicySpec",
+    "policy_requirements",
+    "available_policies",
+    "default_rho",
+    "PlannerPolicy",
+    "BaselinePolicy",
+    "PDLPPolicy",
+    "OraclePolicy",
+    "QPPolicy",
+    "make_policy",
+]
+
+POLICY_NAMES = ("baseline", "pd-lp", "oracle", "qp")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """What a policy needs from the evaluation code."""
+
+    name: str
+    description: str
+    needs_core: bool  # must be given ``core=`` (reads the simulator's hidden parameters)
+    reads_hidden_friction: bool
+    inputs: tuple[str, ...]  # what ``act_batch`` reads: "state" (global state) and/or "obs"
+    action_modes: tuple[str, ...]  # the env action modes it supports
+    adaptive: bool  # keeps per-episode internal state: call ``reset(env_ids)`` at episode start
+    coordination: str
+
+
+_SPECS = {
+    "baseline": PolicySpec("baseline", "NN-H-infinity wrench controller + minimax LP (the paper)",
+                           False, False, ("state",), ("normalized", "force"), True, "minimax"),
+    "pd-lp": PolicySpec("pd-lp", "H-infinity u0 only (no neural network) + minimax LP",
+                        False, False, ("state",), ("normalized", "force"), False, "minimax"),
+    "oracle": PolicySpec("oracle", "exact feedback linearisation with the true friction + "
+                         "minimax LP (upper bound)", True, True, ("state",),
+                         ("normalized", "force"), False, "minimax"),
+    "qp": PolicySpec("qp", "NN-H-infinity wrench controller + minimum-sum-of-squares split",
+                     False, False, ("state",), ("normalized", "force"), True, "qp"),
+}
+
+
+def available_policies() -> tuple[str, ...]:
+    """The planner policy names accepted by :func:`make_policy`."""
+    return POLICY_NAMES
+
+
+def policy_requirements(name: str) -> PolicySpec:
+    """What policy ``name`` needs (``needs_core``, inputs, whether it reads hidden friction)."""
+    if name not in _SPECS:
+        raise ValueError(f"policy name must be one of {POLICY_NAMES}, got {name!r}")
+    return _SPECS[name]
+
+
+_RHO_CACHE: dict[tuple, float] = {}
+
+
+def default_rho(control_dt: float, eta: float = DEFAULT_ETA,
+                margin: float = DEFAULT_GAIN_MARGIN, K1: Any = PAPER_K1, K2: Any = PAPER_K2,
+                Q: Any = PAPER_Q, xi_norm2: float = 17.0) -> float:
+    """The smallest rho (``R = rho^2 I``) whose sampled loop at ``control_dt`` keeps the gain
+    margin ``margin`` with the adaptation running and frozen
+    (:func:`baselines.hinf.min_stable_rho`), rounded up to 3 significant digits: 0.345 at
+    10 ms, 0.241 at 5 ms, 0.107 at 1 ms, 0.0475 at 0.2 ms (eta = 10, margin 2)."""
+    key = (float(control_dt), float(eta), float(margin), float(xi_norm2),
+           np.asarray(K1, float).tobytes(), np.asarray(K2, float).tobytes(),
+           np.asarray(Q, float).tobytes())
+    if key not in _RHO_CACHE:
+        r = min_stable_rho(control_dt, margin, eta, K1, K2, Q, xi_norm2)
+        scale = 10.0 ** (math.floor(math.log10(r)) - 2)
+        _RHO_CACHE[key] = float(f"{math.ceil(r / scale * (1 - 1e-12)) * scale:.3g}")
+    return _RHO_CACHE[key]
+
+
+def _coordination():
+    from . import coordination  # imported lazily: written alongside this module
+    return coordination
+
+
+class PlannerPolicy:
+    """The two-level planner of Section III as a (batched) policy.
+
+    Arguments: ``config`` (``EnvConfig`` or a dict of env keywords), ``num_envs`` (B), ``core``
+    (the ``CoopPushCore``; only the oracle reads it). Keywords: ``rho`` (default: the smallest the
+    control period holds with margin, :func:`default_rho`), ``eta`` (adaptation gain, default
+    :data:`baselines.hinf.DEFAULT_ETA`), ``K1``, ``K2``, ``Q``, ``R`` (eq. 21, 30; default the
+    paper's and ``rho^2 I``), ``margin`` (gain margin for the default rho), ``use_nn``,
+    ``coordination`` ('minimax' | 'qp'), ``oracle``, ``anti_windup`` (freeze the adaptation where
+    the wrench is unreachable), ``approximator`` (:class:`NeuralApproximator`), ``leakage``,
+    ``theta_bound``, ``adaptation_sign`` (see :class:`NNHinfController`).
+
+    ``stats`` counts the coordination solves (decisions = env-steps), the unreachable ones and
+    the wall time spent in the solver."""
+
+    name = "baseline"
+
+    def __init__(self, config: EnvConfig | dict | None = None, num_envs: int = 1, core: Any = None,
+                 *, rho: float | None = None, eta: float = DEFAULT_ETA, K1: Any = PAPER_K1,
+                 K2: Any = PAPER_K2, Q: Any = PAPER_Q, R: Any = None,
+                 margin: float = DEFAULT_GAIN_MARGIN, use_nn: bool = True,
+                 coordination: str = "minimax", oracle: bool = False, anti_windup: bool = True,
+                 approximator: NeuralApproximator | None = None, leakage: float = 0.0,
+                 theta_bound: float | None = None, adaptation_sign: float = 1.0):
+        if config is None and core is not None:
+            config = core.cfg
+        if config is None:
+            config = make_config()
+        elif isinstance(config, dict):
+            config = make_config(**config)
+        elif not isinstance(config, EnvConfig):
+            raise TypeError(f"config must be an EnvConfig or a dict of env keywords, got "
+                            f"{type(config).__name__}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if coordination not in ("minimax", "qp"):
+            raise ValueError(f"coordination must be 'minimax' or 'qp', got {coordination!r}")
+        self.cfg = config
+        self.num_envs = int(num_envs)
+        self.n_fingers = config.n_fingers
+        self.oracle = bool(oracle)
+        if self.oracle:
+            if core is None:
+                raise ValueError("the oracle policy reads the true friction: give core= "
+                                 "(the CoopPushCore it acts on)")
+            if core.num_envs != self.num_envs:
+                raise ValueError(f"core has {core.num_envs} envs but num_envs={self.num_envs}")
+        if core is not None and core.n_fingers != self.n_fingers:
+            raise ValueError(f"core has {core.n_fingers} fingers, config {self.n_fingers}")
+        self.core = core
+        self.use_nn = bool(use_nn) and not self.oracle
+        eta_eff = float(eta) if self.use_nn else 0.0
+        self.dt = float(config.control_dt)
+        self.margin = float(margin)
+        net = approximator if approximator is not None else NeuralApproximator()
+        if rho is None:
+            rho = default_rho(self.dt, eta_eff, self.margin, K1, K2, Q, net.n_neurons)
+        self.design = hinf_design(rho, K1, K2, Q, R)
+        check_sampling(self.design, self.dt, eta=eta_eff, margin=1.0, xi_norm2=net.n_neurons)
+        self.rho = float(rho)
+        self.eta = eta_eff
+        self.coordination = coordination
+        self.anti_windup = bool(anti_windup)
+        body = config.body
+        self.controller = NNHinfController(
+            self.design, body.mass, body.inertia, self.num_envs, eta=max(eta_eff, 0.0),
+            approximator=net, use_nn=self.use_nn, leakage=leakage,
+            theta_bound=theta_bound, adaptation_sign=adaptation_sign)
+        self.W = np.array(config.grasp.W, dtype=float)
+        self.mu_f = float(config.mu_f)
+        self.f_max = config.f_max
+        self.action_mode = config.action_mode
+        self.agents = [f"finger_{i}" for i in range(self.n_fingers)]
+        self.last_wrench = np.zeros((self.num_envs, 3))
+        self.last_result: Any = None
+        self.last_forces = np.zeros((self.num_envs, self.n_fingers, 2))
+        self.stats = {"calls": 0, "solves": 0, "unreachable": 0, "solve_time": 0.0,
+                      "frozen": 0, "nonfinite": 0}
+        coord = _coordination()
+        self._solve = coord.qp_distribution if coordination == "qp" else coord.minimax_distribution
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def spec(self) -> PolicySpec:
+        """What this policy needs (:func:`policy_requirements` of its name)."""
+        return policy_requirements(self.name)
+
+    def info(self) -> dict[str, Any]:
+        """JSON-able description (name, rho, eta, period, margin, options)."""
+        return {"name": self.name, "rho": self.rho, "eta": self.eta, "control_dt": self.dt,
+                "gain_margin_required_for_default_rho": self.margin,
+                "gain_margin": hinf.gain_margin(self.design, self.dt, self.eta),
+                "use_nn": self.use_nn, "coordination": self.coordination,
+                "oracle": self.oracle, "anti_windup": self.anti_windup,
+                "n_neurons": self.controller.net.n_neurons}
+
+    def reset(self, env_ids: Any = None) -> None:
+        """Start new episodes for ``env_ids`` (default all): ``Theta(0) = 0``."""
+        self.controller.reset(env_ids)
+
+    def wrench(self, state: np.ndarray) -> np.ndarray:
+        """The generalized force ``u_bar`` (B, 3), world frame (eq. 27), from ``state()``."""
+        s = np.asarray(state, dtype=float)
+        if s.ndim != 2 or s.shape[0] != self.num_envs or s.shape[1] < 16:
+            raise ValueError(f"state must have shape ({self.num_envs}, {16 + 2 * self.n_fingers}),"
+                             f" got {s.shape}")
+        q, v, qd, dqd, ddqd = s[:, 0:3], s[:, 3:6], s[:, 6:9], s[:, 9:12], s[:, 12:15]
+        if self.oracle:
+            ff, m, inertia = self._true_friction(q, v)
+            return self.controller.wrench(q, v, qd, dqd, ddqd, feedforward=ff, mass=m,
+                                          inertia=inertia)
+        return self.controller.wrench(q, v, qd, dqd, ddqd)
+
+    def act_batch(self, obs: Any, state: np.ndarray) -> np.ndarray:
+        """Actions (B, N, 2) in the env's action space from ``state()`` (B, 16 + 2N).
+
+        ``obs`` is accepted for interface compatibility and not read."""
+        s = np.asarray(state, dtype=float)
+        u = self.wrench(s)
+        G = grasp_matrix(self.W, s[:, 2])
+        mu = self.core.mu_f_true if self.oracle else self.mu_f
+        finite = np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(G), axis=(1, 2))
+        if not finite.all():  # a diverged env (its episode ends): push with zero force
+            u = np.where(finite[:, None], u, 0.0)
+            G = np.where(finite[:, None, None], G, self.W)
+            self.stats["nonfinite"] += int((~finite).sum())
+        t0 = time.perf_counter()
+        res = self._solve(G, u, mu, self.f_max)
+        self.stats["solve_time"] += time.perf_counter() - t0
+        self.stats["calls"] += 1
+        self.stats["solves"] += self.num_envs
+        reachable = np.asarray(res.reachable, dtype=bool) & finite
+        n_bad = int((~reachable).sum())
+        self.stats["unreachable"] += n_bad
+        if self.anti_windup and n_bad:
+            self.stats["frozen"] += n_bad
+            self.controller.adapt(self.dt, active=reachable)
+        else:
+            self.controller.adapt(self.dt)
+        forces = np.asarray(res.forces, dtype=float)
+        if not finite.all():
+            forces = np.where(finite[:, None, None], forces, 0.0)
+        self.last_wrench, self.last_result, self.last_forces = u, res, forces
+        return self.forces_to_actions(forces)
+
+    def act(self, observations: dict, state: np.ndarray) -> dict:
+        """Single env (``num_envs == 1``): ``{agent: action}`` from the observation dict and
+        ``state()`` (16 + 2N,)."""
+        if self.num_envs != 1:
+            raise ValueError(f"act() is for a single env; this policy has num_envs="
+                             f"{self.num_envs}: use act_batch")
+        s = np.asarray(state, dtype=float).reshape(1, -1)
+        a = self.act_batch(observations, s)[0]
+        return {agent: a[i].astype(np.float32) for i, agent in enumerate(self.agents)}
+
+    # ------------------------------------------------------------------ helpers
+    def forces_to_actions(self, forces: np.ndarray) -> np.ndarray:
+        """Finger forces (B, N, 2) -> the env's actions: the inverse of the core's mapping
+        ``F_n = f_max (a0 + 1)/2``, ``F_t = a1 mu_f F_n`` ('normalized'), or the forces ('force')."""
+        if self.action_mode == "force":
+            return forces.copy()
+        fn, ft = forces[..., 0], forces[..., 1]
+        a0 = np.clip(2.0 * fn / self.f_max - 1.0, -1.0, 1.0)
+        den = self.mu_f * fn
+        a1 = np.where(den > 1e-12, ft / np.where(den > 1e-12, den, 1.0), 0.0)
+        return np.stack([a0, np.clip(a1, -1.0, 1.0)], axis=-1)
+
+    def _true_friction(self, q: np.ndarray, v: np.ndarray):
+        """World-frame support friction wrench ``S F(v)`` at the current twist, true mass and
+        inertia (oracle only: reads ``core.cw``, ``core.quad.points``, ``core.sF/sT``)."""
+        from coop_env.core import FRICTION_EPS
+        from coop_env.friction import friction_wrench
+        core = self.core
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        vb = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]], axis=1)
+        fb = friction_wrench(vb, core.quad.points, core.cw, eps=FRICTION_EPS)
+        fb[:, :2] *= core.sF[:, None]
+        fb[:, 2] *= core.sT
+        fw = np.stack([c * fb[:, 0] - s * fb[:, 1], s * fb[:, 0] + c * fb[:, 1], fb[:, 2]], axis=1)
+        return fw, core.mass, core.inertia
+
+
+class BaselinePolicy(PlannerPolicy):
+    """``baseline``: NN-H-infinity wrench controller (eq. 27-29) + minimax LP (eq. 37)."""
+
+    name = "baseline"
+
+
+class PDLPPolicy(PlannerPolicy):
+    """``pd-lp``: the linear part only, ``u_bar = Mt^-1 (q_d'' - K1 e1 - K2 e2 + u0)``."""
+
+    name = "pd-lp"
+
+    def __init__(self, config=None, num_envs: int = 1, core=None, **kw):
+        kw.setdefault("use_nn", False)
+        super().__init__(config, num_envs, core, **kw)
+
+
+class OraclePolicy(PlannerPolicy):
+    """``oracle``: exact feedback linearisation with the true friction, mass and inertia."""
+
+    name = "oracle"
+
+    def __init__(self, config=None, num_envs: int = 1, core=None, **kw):
+        kw["oracle"] = True
+        super().__init__(config, num_envs, core, **kw)
+
+
+class QPPolicy(PlannerPolicy):
+    """``qp``: the NN-H-infinity wrench split by minimum sum of squared forces."""
+
+    name = "qp"
+
+    def __init__(self, config=None, num_envs: int = 1, core=None, **kw):
+        kw.setdefault("coordination", "qp")
+        super().__init__(config, num_envs, core, **kw)
+
+
+_CLASSES = {"baseline": BaselinePolicy, "pd-lp": PDLPPolicy, "oracle": OraclePolicy,
+            "qp": QPPolicy}
+
+
+def make_policy(name: str, config: EnvConfig | dict | None = None, num_envs: int = 1,
+                core: Any = None, **kw: Any) -> PlannerPolicy:
+    """Build planner policy ``name`` (one of :data:`POLICY_NAMES`) for ``num_envs`` envs of
+    ``config``; ``oracle`` needs ``core=``. Keywords go to :class:`PlannerPolicy`."""
+    if name not in _CLASSES:
+        raise ValueError(f"policy name must be one of {POLICY_NAMES}, got {name!r}")
+    return _CLASSES[name](config, num_envs, core, **kw)

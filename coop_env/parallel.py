@@ -1,0 +1,274 @@
+"""PettingZoo views of the cooperative-pushing task: ``parallel_env``, ``env`` (AEC), ``raw_env``.
+
+The ParallelEnv is a thin view of :class:`coop_env.core.CoopPushCore` with ``num_envs=1`` (the
+single env is the batch of one, not a second physics path).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+from .config import EnvConfig, make_config
+from .core import STATE_BASE, CoopPushCore
+
+__all__ = [
+    "CoopPushParallelEnv",
+    "parallel_env",
+    "raw_env",
+    "env",
+    "action_box",
+    "observation_box",
+    "as_real_array",
+]
+
+#: numpy dtype kinds accepted as actions: signed/unsigned integers and floats (real numbers)
+_REAL_KINDS = frozenset("iuf")
+
+
+def action_box(cfg: EnvConfig, n: int = 1) -> spaces.Box:
+    """The action space of one finger (``n = 1``) or of ``n`` fingers concatenated.
+
+    Normalised mode: ``Box(-1, 1, (2n,))``; ``a0`` -> ``F_n = F_max (a0 + 1) / 2`` and ``a1`` ->
+    ``F_t = a1 mu_f F_n`` (Section II constraints; out-of-range values are clipped). Force mode:
+    ``(F_n, F_t)`` in newtons, ``F_n`` in ``[0, F_max]`` (``inf`` if unbounded), ``F_t`` unbounded
+    (clipped to the friction cone ``|F_t| <= mu_f F_n`` by the simulator)."""
+    if cfg.action_mode == "normalized":
+        return spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
+    hi = np.inf if cfg.f_max is None else cfg.f_max
+    low = np.tile(np.array([0.0, -np.inf], np.float32), n)
+    high = np.tile(np.array([hi, np.inf], np.float32), n)
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+def observation_box(dim: int) -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+
+
+def as_real_array(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``x`` as a finite real array of ``shape``, else ``TypeError`` (dtype) or ``ValueError``
+    (shape, NaN/inf) naming ``what`` and what was expected. Never copies a float64 array."""
+    if type(x) is np.ndarray:
+        a = x
+    elif isinstance(x, (str, bytes)):
+        a = None
+    else:
+        try:
+            a = np.asarray(x)
+        except (TypeError, ValueError):  # ragged sequences and the like
+            raise ValueError(f"{what}: expected a real numeric array of shape {shape}, got "
+                             f"{x!r}") from None
+    if a is None or a.dtype.kind not in _REAL_KINDS:
+        got = type(x).__name__ if a is None else f"dtype {a.dtype}"
+        raise TypeError(f"{what}: expected a real numeric array of shape {shape}, got {got}")
+    if a.shape != shape:
+        raise ValueError(f"{what}: expected shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{what}: expected finite values, got {a.tolist()} (NaN or inf)")
+    return a
+
+
+class CoopPushParallelEnv(ParallelEnv):
+    """Cooperative dynamic pushing of a planar rigid body by N fingers (PettingZoo ParallelEnv).
+
+    Agents ``finger_0 ... finger_{N-1}`` (default N = 3, the paper's contacts, eq. 39) each choose
+    the contact force of one finger; the reward is shared (a mirror of the paper's objective, eq. 2).
+
+    | | |
+    | --- | --- |
+    | Agents | ``finger_i``, i < N (3 by default) |
+    | Action (per agent) | ``Box(-1, 1, (2,), float32)``; ``action_mode='force'``: ``(F_n, F_t)`` N |
+    | Observation (per agent) | ``Box(-inf, inf, (18 + N,), float32)``, object frame, order 1 |
+    | State | ``Box(-inf, inf, (16 + 2N,), float32)``, world frame (``state()``) |
+    | Import | ``coop_env.parallel_env(**config)``, ``coop_env.env(**config)`` (AEC) |
+
+    Observation of agent i (:meth:`CoopPushCore._observations`): pose error ``e_p/0.1`` (2),
+    ``e_theta/0.5``, velocity error ``e_v/0.5`` (2), ``e_omega``, reference velocity ``v_d/0.5``
+    (2), ``omega_d``, reference acceleration (3), ``cos theta``, ``sin theta``, contact point
+    ``L_i/0.1`` (2), normal ``n_i`` (2), one-hot agent index (N). Translations are in the object
+    frame.
+
+    Reward (every agent): ``w_pos exp(-|e_p|/0.05) + w_theta exp(-|e_theta|/0.2)
+    - w_force max_i F_in / F_scale - w_termination [terminated]``.
+
+    Episode end: *terminated* when the tracking error exceeds ``termination`` bounds (default
+    0.5 m, 1.5 rad; never for ``task='paper'`` or ``termination=None``) or the state is not
+    finite; *truncated* after ``max_cycles`` control steps. Then ``agents`` becomes empty.
+
+    ``infos[agent]`` after a step: ``pos_err`` (m), ``theta_err`` (rad), ``max_normal`` (N),
+    ``normal_force`` and ``tangential_force`` of that agent (N), ``normal_forces`` (N,) of all
+    agents, ``time`` (s). Reset infos are empty dicts.
+
+    Arguments: the configuration keywords of :func:`coop_env.make_config` (``task``, ``preset``,
+    ``f_max``, ``mu_f``, ``control_dt``, ``physics_dt``, ``max_cycles``, ``body``, ``contacts``,
+    ``reward_weights``, ``termination``, ``render_mode``, ``action_mode``, ``quadrature``,
+    ``require_force_closure``, ``render_pressure``), or ``config=EnvConfig``.
+
+    Bad input at step time (NaN/inf, wrong shape, non-numeric dtype, missing or unknown agents,
+    stepping before ``reset`` or after every agent is done) raises ``ValueError`` (``TypeError``
+    for a dtype) and leaves the state unchanged.
+
+    Version history: v0 (this version).
+    """
+
+    metadata = {
+        "name": "coop_push_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 100,
+    }
+
+    def __init__(self, config: EnvConfig | None = None, **kwargs: Any):
+        self.core = CoopPushCore(num_envs=1, config=config if config is not None
+                                 else make_config(**kwargs))
+        cfg = self.cfg = self.core.cfg
+        self.n_fingers = n = cfg.n_fingers
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt}
+        self.render_mode = cfg.render_mode
+        self.possible_agents = [f"finger_{i}" for i in range(n)]
+        self.agents: list[str] = []
+        #: truncation horizon; PettingZoo's tests set it as an attribute
+        self.max_cycles = cfg.max_cycles
+        self.state_space = observation_box(STATE_BASE + 2 * n)
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._act = np.zeros((1, n, 2))
+        self._renderer = None
+        self._has_reset = False
+        self.observation_spaces = {a: self.observation_space(a) for a in self.possible_agents}
+        self.action_spaces = {a: self.action_space(a) for a in self.possible_agents}
+
+    # ------------------------------------------------------------------ spaces
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019, UP033 (PettingZoo: same object each call)
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return observation_box(self.core.obs_dim)
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019, UP033
+    def action_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return action_box(self.cfg)
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode; ``seed`` reseeds the env's generator (``None`` continues its stream).
+        ``options`` is accepted and ignored."""
+        obs = self.core.reset(seed=seed)[0]
+        self.agents = self.possible_agents[:]
+        self._has_reset = True
+        if self._renderer is not None:
+            self._renderer.reset()
+        if self.render_mode == "human":
+            self.render()
+        return ({a: obs[i] for i, a in enumerate(self.agents)},
+                {a: {} for a in self.agents})
+
+    def _gather(self, actions: Any) -> np.ndarray:
+        """Validate the action dict completely, before the simulator is touched."""
+        if not self.agents:
+            if not self._has_reset:
+                raise ValueError("step() called before reset(); call reset() first")
+            raise ValueError("step() called after every agent is done (terminated or "
+                             "truncated); call reset() to start a new episode")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict {{agent: action}} for agents {self.agents}, "
+                            f"got {type(actions).__name__}")
+        buf = self._act
+        shape = (2,)
+        for i, agent in enumerate(self.agents):
+            try:
+                a = actions[agent]
+            except KeyError:
+                raise ValueError(f"missing action for agent {agent!r}; expected actions for "
+                                 f"{self.agents}") from None
+            if type(a) is np.ndarray and a.shape == shape and a.dtype.kind == "f":
+                buf[0, i] = a
+            else:
+                buf[0, i] = as_real_array(a, shape, f"action of agent {agent!r}")
+        if len(actions) != len(self.agents):
+            extra = [k for k in actions if k not in self._index or k not in self.agents]
+            raise ValueError(f"actions for unknown agents {extra}; expected exactly {self.agents}")
+        if not np.isfinite(buf).all():
+            bad = [a for i, a in enumerate(self.agents) if not np.isfinite(buf[0, i]).all()]
+            raise ValueError(f"action of agent {bad[0]!r} is not finite: "
+                             f"{np.asarray(actions[bad[0]]).tolist()}; expected finite values")
+        return buf
+
+    def step(self, actions: dict[str, Any]):
+        """One control period (``control_dt``); returns PettingZoo's five dicts."""
+        buf = self._gather(actions)
+        core = self.core
+        obs, rew, term, _, info = core.step(buf)
+        agents = self.agents
+        terminated = bool(term[0])
+        truncated = (not terminated) and int(core.steps[0]) >= self.max_cycles
+        r = float(rew[0])
+        o = obs[0]
+        fn = info["normal_forces"][0]
+        ft = info["tangential_forces"][0]
+        pe, te = float(info["pos_err"][0]), float(info["theta_err"][0])
+        mx, tm = float(info["max_normal"][0]), float(info["time"][0])
+        fnl, ftl = fn.tolist(), ft.tolist()
+        observations, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        for i, a in enumerate(agents):
+            observations[a] = o[i]
+            rewards[a] = r
+            terms[a] = terminated
+            truncs[a] = truncated
+            infos[a] = {"pos_err": pe, "theta_err": te, "max_normal": mx,
+                        "normal_force": fnl[i], "tangential_force": ftl[i],
+                        "normal_forces": fn, "time": tm}
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terms, truncs, infos
+
+    def state(self) -> np.ndarray:
+        """Global state (16 + 2N,), world frame, see :meth:`CoopPushCore.state`."""
+        return self.core.state()[0]
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws to a pygame window."""
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode="
+                                  "'rgb_array' or 'human' to the constructor")
+            return None
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer(self.core, 0, self.render_mode)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(**config: Any) -> CoopPushParallelEnv:
+    """The PettingZoo ParallelEnv; keywords as :func:`coop_env.make_config`."""
+    return CoopPushParallelEnv(**config)
+
+
+def raw_env(**config: Any) -> AECEnv:
+    """The AEC view of :func:`parallel_env` (``parallel_to_aec``, without extra wrappers)."""
+    return parallel_to_aec_wrapper(CoopPushParallelEnv(**config))
+
+
+def env(**config: Any) -> AECEnv:
+    """The AEC environment as PettingZoo modules build it: :func:`raw_env` wrapped in
+    ``OrderEnforcingWrapper``. Actions out of range are clipped by the simulator (documented),
+    so no ``ClipOutOfBoundsWrapper`` is applied."""
+    return wrappers.OrderEnforcingWrapper(raw_env(**config))

@@ -1,0 +1,198 @@
+"""Gymnasium 1.x ``VectorEnv`` directly on the batched core: B centralized envs in one simulator.
+
+``gymnasium.make_vec("CoopPush-v0", num_envs=B)`` returns it (``vector_entry_point``). It behaves
+like ``SyncVectorEnv`` over B :class:`~coop_env.centralized.CoopPushCentralizedEnv` copies, on the
+same seeds (``reset(seed=s)`` seeds env ``i`` with ``s + i``; a list gives one seed per env), and
+with the same autoreset modes (default next-step, https://farama.org/Vector-Autoreset-Mode), but
+steps every environment in one batched call.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .config import EnvConfig, make_config
+from .core import CoopPushCore
+from .parallel import action_box, as_real_array, observation_box
+
+__all__ = ["CoopPushVectorEnv"]
+
+_INFO_SCALARS = ("pos_err", "theta_err", "max_normal", "friction_power", "time")
+_INFO_VECTORS = ("normal_forces", "tangential_forces")
+
+
+def _seed_list(seed: Any, n: int) -> list[int | None]:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed: a list of seeds must have length num_envs={n}, got {len(seeds)}")
+    return seeds
+
+
+class CoopPushVectorEnv(VectorEnv):
+    """B centralized cooperative-pushing envs on one :class:`CoopPushCore` (``num_envs=B``).
+
+    Spaces: ``single_observation_space`` ``Box(-inf, inf, (N (18 + N),))``,
+    ``single_action_space`` ``Box(-1, 1, (2N,))`` (as :class:`CoopPushCentralizedEnv`);
+    ``observation_space``/``action_space`` are their batches ``(B, ...)``.
+
+    Arguments: ``num_envs``, ``autoreset_mode`` (``AutoresetMode`` or its value; default
+    ``NEXT_STEP``: the step after an episode ends returns the reset observation with reward 0 and
+    ignores that env's action), and the configuration keywords of :func:`coop_env.make_config`.
+
+    ``info`` holds arrays ``(B, ...)`` of the per-step metrics (``pos_err``, ``theta_err``,
+    ``max_normal``, ``normal_forces``, ``tangential_forces``, ``friction_power``, ``time``) with
+    Gymnasium's ``_key`` masks (False for envs that were reset in this call). In ``SAME_STEP`` mode
+    finished envs' last observation and info are in ``info["final_obs"]`` / ``info["final_info"]``.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 config: EnvConfig | None = None, **kwargs: Any):
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                             f"got {autoreset_mode!r}") from None
+        self.core = CoopPushCore(num_envs=num_envs, config=config if config is not None
+                                 else make_config(**kwargs))
+        cfg = self.cfg = self.core.cfg
+        self.num_envs = B = self.core.num_envs
+        n = self.n_fingers = cfg.n_fingers
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt,
+                         "autoreset_mode": mode}
+        self.render_mode = cfg.render_mode
+        self.single_observation_space = observation_box(n * self.core.obs_dim)
+        self.single_action_space = action_box(cfg, n)
+        self.observation_space = batch_space(self.single_observation_space, B)
+        self.action_space = batch_space(self.single_action_space, B)
+        self._shape = (B, 2 * n)
+        self._autoreset = np.zeros(B, dtype=bool)
+        self._has_reset = False
+        self._renderers: dict[int, Any] = {}
+
+    # ------------------------------------------------------------------ reset
+    def _reseed(self, seeds: list[int | None], ids: np.ndarray) -> None:
+        """Env ``i`` with seed ``s`` gets the generator of a single env reset with ``s``."""
+        for i in ids:
+            s = seeds[i]
+            if s is None:
+                continue
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+                raise ValueError(f"seed must be a non-negative int or None, got {s!r} for env {i}")
+            # same stream as CoopPushCore(num_envs=1).seed(s): SeedSequence(s).spawn(1)[0]
+            self.core.seed_envs([int(s)], [int(i)])
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env (or those in ``options["reset_mask"]``); ``seed``: ``None`` continues
+        each env's stream, an int ``s`` seeds env ``i`` with ``s + i``, a list one seed per env."""
+        B = self.num_envs
+        seeds = _seed_list(seed, B)
+        mask = None if options is None else options.get("reset_mask")
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (B,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({B},), "
+                                 f"got {mask.dtype} {mask.shape}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must select at least one env")
+            ids = np.flatnonzero(mask)
+        else:
+            ids = np.arange(B)
+        self._reseed(seeds, ids)
+        obs = self.core.reset(env_ids=ids)
+        self._autoreset[ids] = False
+        self._has_reset = True
+        for i in ids:
+            if i in self._renderers:
+                self._renderers[i].reset()
+        return obs.reshape(B, -1), {}
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: Any):
+        if not self._has_reset:
+            raise ValueError("step() called before reset(); call reset() first")
+        a = as_real_array(actions, self._shape, "actions")
+        B, core = self.num_envs, self.core
+        auto = self._autoreset
+        if self.autoreset_mode == AutoresetMode.DISABLED and auto.any():
+            raise ValueError(f"envs {np.flatnonzero(auto).tolist()} are done; with autoreset "
+                             "disabled, reset them with reset(options={'reset_mask': mask})")
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and auto.any():
+            # envs awaiting reset are stepped with the batch and reset right after; a non-finite
+            # state (a terminal condition) must not reach the physics kernel
+            ids = np.flatnonzero(auto)
+            bad = ids[~(np.isfinite(core.q[ids]).all(1) & np.isfinite(core.v[ids]).all(1))]
+            core.q[bad] = 0.0
+            core.v[bad] = 0.0
+        obs, rew, term, _, info = core.step(a.reshape(B, self.n_fingers, 2))
+        obs = obs.reshape(B, -1)
+        trunc = (core.steps >= self.cfg.max_cycles) & ~term
+        infos: dict[str, Any] = {k: info[k] for k in _INFO_SCALARS + _INFO_VECTORS}
+        present = np.ones(B, dtype=bool)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and auto.any():
+            ids = np.flatnonzero(auto)
+            obs[ids] = core.reset(env_ids=ids).reshape(B, -1)[ids]
+            rew[ids] = 0.0
+            term[ids] = False
+            trunc[ids] = False
+            present[ids] = False
+            for v in infos.values():
+                v[ids] = 0.0
+        done = term | trunc
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            ids = np.flatnonzero(done)
+            final_obs = np.full(B, None, dtype=object)
+            for i in ids:
+                final_obs[i] = obs[i].copy()
+            final_info = {k: np.zeros_like(v) for k, v in infos.items()}
+            for k, v in infos.items():
+                final_info[k][ids] = v[ids]
+                final_info["_" + k] = done.copy()
+                v[ids] = 0.0
+            obs[ids] = core.reset(env_ids=ids).reshape(B, -1)[ids]
+            present[ids] = False
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"], infos["_final_info"] = final_info, done.copy()
+        if present.any():
+            for k in _INFO_SCALARS + _INFO_VECTORS:
+                infos["_" + k] = present.copy()
+        else:  # as SyncVectorEnv: no env reported step metrics
+            for k in _INFO_SCALARS + _INFO_VECTORS:
+                del infos[k]
+        self._autoreset = done
+        if self.render_mode == "human":
+            self.render()
+        return obs, rew, term, trunc, infos
+
+    # ------------------------------------------------------------------ render
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """``rgb_array``: a tuple of B frames (as ``SyncVectorEnv``); ``human``: env 0 in a
+        window."""
+        if self.render_mode is None:
+            return None
+        from .render import Renderer
+
+        ids = [0] if self.render_mode == "human" else range(self.num_envs)
+        frames = []
+        for i in ids:
+            if i not in self._renderers:
+                self._renderers[i] = Renderer(self.core, i, self.render_mode)
+            frames.append(self._renderers[i].render())
+        return None if self.render_mode == "human" else tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers = {}
