@@ -76,8 +76,9 @@ class PressureField:
 
     def density(self, r: np.ndarray) -> np.ndarray:
         x, y = r[..., 0] / self.scale, r[..., 1] / self.scale
-        phi = np.stack([x, y, x * x, x * y, y * y], axis=-1)
-        return np.exp(phi @ self.coef) * (1.0 + r @ self.lam)
+        c = self.coef
+        expo = x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y)
+        return np.exp(expo) * (1.0 + r[..., 0] * self.lam[0] + r[..., 1] * self.lam[1])
 
 
 def uniform_pressure(body: Body) -> PressureField:

@@ -100,7 +100,7 @@ def sample_trajectory(task: str, rng: np.random.Generator) -> tuple[np.ndarray, 
         p[:, T_BLEND] = rng.uniform(2.0, 4.0)
     else:
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-    q0 = evaluate(p[None], np.zeros(1))[0][0]
+    q0 = p[:, C0] + (p[:, AMP:FREQ] * np.sin(p[:, PHASE:])).sum(-1)  # q(0); blend is 0 at t=0
     off = np.concatenate([rng.uniform(-0.02, 0.02, 2), rng.uniform(-0.05, 0.05, 1)])
     return p, q0 + off
 
