@@ -77,7 +77,7 @@ def render_video(config: dict, out: Path, policy: str = "random", seconds: float
     if out.suffix.lower() == ".gif":
         imageio.mimsave(out, frames, duration=1000.0 * every * dt, loop=0)
     else:
-        imageio.mimsave(out, frames, fps=1.0 / (every * dt))
+        imageio.mimsave(out, frames, fps=1.0 / (every * dt), macro_block_size=8)  # 600 px frames
     return len(frames)
 
 
