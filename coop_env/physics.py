@@ -30,9 +30,15 @@ allocate a (B, K) temporary per operation); the same source serves B = 1 and lar
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    # OpenMP's spinning workers lose 2-3x on a loaded 2-core machine; measured in docs/performance.md
+    numba.config.THREADING_LAYER = "workqueue"
 
 __all__ = ["integrate"]
 
