@@ -91,6 +91,7 @@ class CoopPushCore:
         self.mu_f_true = np.full(B, cfg.mu_f)
         self.fields: list[Any] = [None] * B
         self._stick = np.zeros((B, 6))
+        self._newton_cache = np.zeros((B, 14))
         # diagnostics of the last step
         self.friction = np.zeros((B, 3))
         self.friction_power = np.zeros(B)
@@ -156,6 +157,7 @@ class CoopPushCore:
             self.sF[i], self.sT[i] = d.force_scale, d.torque_scale
             self.mu_f_true[i] = cfg.mu_f * d.mu_f_scale
             self.fields[i] = d.field
+            self._newton_cache[i] = 0.0
         self._stick = stick_hull(self._rx, self._ry, self.cw, self.sF, self.sT)
         return self.observations()
 
@@ -212,8 +214,9 @@ class CoopPushCore:
             a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb)
         self.forces = forces
         integrate(self.q, self.v, fb, self.mass, self.inertia, self._rx, self._ry, self.cw,
-                  self.sF, self.sT, self._stick, cfg.physics_dt, cfg.n_substeps, self._l2, FRICTION_EPS**2,
-                  NEWTON_MAX_ITER, NEWTON_TOL, self.friction, self.friction_power, self.newton_iters)
+                  self.sF, self.sT, self._stick, self._newton_cache, cfg.physics_dt,
+                  cfg.n_substeps, self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER, NEWTON_TOL,
+                  self.friction, self.friction_power, self.newton_iters)
         self.t += cfg.control_dt
         self.steps += 1
         obs = np.empty((B, self.n_fingers, self.obs_dim), dtype=np.float32)
@@ -316,7 +319,7 @@ class CoopPushCore:
 
     # ------------------------------------------------------------------ snapshot
     _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
-                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick")
+                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache")
 
     def get_snapshot(self) -> dict[str, Any]:
         return {k: getattr(self, k).copy() for k in self._STATE_ATTRS}

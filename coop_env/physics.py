@@ -113,10 +113,11 @@ def _objective(x0, x1, x2, sx, sy, sw, mx, mw, h, dt):
 
 @njit(cache=True, error_model="numpy")
 def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2,
-                       max_iter, tol):
+                       max_iter, tol, accept_tol):
     """Newton solve of the backward-Euler friction step from the start ``x`` whose
     dissipation terms ``dterms`` are known, with Armijo backtracking; each trial point costs one
-    pass over the cells. Returns ``(v+, its dissipation terms, passes)``."""
+    pass over the cells. Returns ``(v+, the last evaluated point and its dissipation terms,
+    passes)``."""
     f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _objective(x0, x1, x2, sx, sy, sw, mx, mw, h,
                                                              dterms)
     it = 0
@@ -125,6 +126,10 @@ def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2,
         dec = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement squared
         if dec <= tol:
             break
+        if it > 0 and dec <= accept_tol:
+            # inside the quadratic region: the last Newton step is taken without a further cell
+            # pass (its error is O(step^2)); the cache keeps the evaluated point
+            return x0 + d0, x1 + d1, x2 + d2, x0, x1, x2, dterms, it
         t = 1.0
         while True:
             y0 = x0 + t * d0
@@ -138,7 +143,7 @@ def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2,
             t *= 0.5
         x0, x1, x2, dterms = y0, y1, y2, ydt
         f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = r
-    return x0, x1, x2, dterms, it
+    return x0, x1, x2, x0, x1, x2, dterms, it
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -159,8 +164,8 @@ def _sticks(fx, fy, tz, st):
 
 
 @njit(cache=True, error_model="numpy", fastmath=False)
-def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
-                   max_iter, tol, fric, power, iters):
+def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2,
+                   eps2, max_iter, tol, fric, power, iters):
     m = mass[b]
     radius = 0.0
     for k in range(rx.shape[0]):
@@ -169,16 +174,19 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
             radius = rr
     stick_speed = 20.0 * math.sqrt(eps2)
     rest_speed = 2.0 * math.sqrt(eps2)
+    accept_tol = 1e4 * tol
     inertia_b = inertia[b]
     mx = m / sF[b]
     mw = inertia_b / sT[b]
     c = cw[b]
     pmax = -np.inf
     at_rest_inside = _sticks(fb[b, 0], fb[b, 1], fb[b, 2], stick[b])
-    have = False
+    # Newton's start: the last evaluated twist and its cell pass, kept across control steps
+    have = cache[b, 0] > 0.0
     npass = 0
-    c0 = c1 = c2 = 0.0
-    cdt = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    c0, c1, c2 = cache[b, 1], cache[b, 2], cache[b, 3]
+    cdt = (cache[b, 4], cache[b, 5], cache[b, 6], cache[b, 7], cache[b, 8], cache[b, 9],
+           cache[b, 10], cache[b, 11], cache[b, 12], cache[b, 13])
     for _ in range(n_sub):
         vwx, vwy, w = v[b, 0], v[b, 1], v[b, 2]
         if at_rest_inside and vwx == 0.0 and vwy == 0.0 and w == 0.0:
@@ -204,20 +212,20 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
             c0, c1, c2 = vx, vy, w
             cdt = _dissipation_terms(c0, c1, c2, rx, ry, c, l2, eps2)
             npass += 1
-        u0, u1, u2, cdt, it = _implicit_friction(c0, c1, c2, cdt, sx, sy, sw, mx, mw, rx, ry, c,
-                                                 hh, l2, eps2, max_iter, tol)
-        c0, c1, c2, have = u0, u1, u2, True
+        u0, u1, u2, c0, c1, c2, cdt, it = _implicit_friction(c0, c1, c2, cdt, sx, sy, sw, mx, mw,
+                                                             rx, ry, c, hh, l2, eps2, max_iter,
+                                                             tol, accept_tol)
+        have = True
         fx = m * (u0 - sx) / hh
         fy = m * (u1 - sy) / hh
         tz = inertia_b * (u2 - sw) / hh
         p = fx * u0 + fy * u1 + tz * u2
         if abs(u0) + abs(u1) + abs(u2) * radius < stick_speed:
             # stuck at the midpoint: stay on the stick branch (no extrapolated reversal)
-            x0, x1, x2, cdt, it2 = _implicit_friction(u0, u1, u2, cdt, u0 + hh * fb[b, 0] / m,
-                                                      u1 + hh * fb[b, 1] / m,
-                                                      u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx,
-                                                      ry, c, hh, l2, eps2, max_iter, tol)
-            c0, c1, c2 = x0, x1, x2
+            x0, x1, x2, c0, c1, c2, cdt, it2 = _implicit_friction(
+                c0, c1, c2, cdt, u0 + hh * fb[b, 0] / m, u1 + hh * fb[b, 1] / m,
+                u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx, ry, c, hh, l2, eps2, max_iter, tol,
+                accept_tol)
             it += it2
             if abs(x0) + abs(x1) + abs(x2) * radius < rest_speed:
                 # regularised creep below the limit: the exact Coulomb solution is rest
@@ -244,36 +252,44 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_s
         fric[b, 2] = tz
     power[b] = pmax
     iters[b] = npass
+    if have:
+        cache[b, 0] = 1.0
+        cache[b, 1] = c0
+        cache[b, 2] = c1
+        cache[b, 3] = c2
+        for j in range(10):
+            cache[b, 4 + j] = cdt[j]
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
+def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
                       max_iter, tol, fric, power, iters):
     for b in range(q.shape[0]):
-        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
+        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
                        max_iter, tol, fric, power, iters)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
+def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
                         max_iter, tol, fric, power, iters):
     for b in prange(q.shape[0]):
-        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
+        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
                        max_iter, tol, fric, power, iters)
 
 
 PARALLEL_MIN_BATCH = 64
 
 
-def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2,
+def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
               max_iter, tol, fric, power, iters) -> None:
     """Advance poses ``q`` (B, 3) and world velocities ``v`` (B, 3) in place over ``n_sub``
     physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3). Writes the last
     step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
     substeps ``power`` (B,), and the number of passes over the cells ``iters`` (B,). ``stick``
-    (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``)."""
+    (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``); ``cache``
+    (B, 14) Newton's warm start (flag, twist, cell-pass terms), zeroed when an env is reset."""
     fn = _integrate_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _integrate_serial
-    fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, h, n_sub, l2, eps2, max_iter, tol,
+    fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol,
        fric, power, iters)
 
 
