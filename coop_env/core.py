@@ -158,7 +158,8 @@ class CoopPushCore:
             self.mu_f_true[i] = cfg.mu_f * d.mu_f_scale
             self.fields[i] = d.field
             self._newton_cache[i] = 0.0
-        self._stick = stick_hull(self._rx, self._ry, self.cw, self.sF, self.sT)
+        ids = np.fromiter(ids, dtype=np.int64)
+        self._stick[ids] = stick_hull(self._rx, self._ry, self.cw[ids], self.sF[ids], self.sT[ids])
         return self.observations()
 
     # ------------------------------------------------------------------ stepping
@@ -280,7 +281,16 @@ class CoopPushCore:
         return self._observations(qd, dqd, ddqd), reward, terminated, truncated, info
 
     def observations(self) -> np.ndarray:
-        return self._observations(*self.reference())
+        """Per-agent observations (B, N, obs_dim) of the current state (compiled path)."""
+        cfg, B = self.cfg, self.num_envs
+        obs = np.empty((B, self.n_fingers, self.obs_dim), dtype=np.float32)
+        d = np.empty(B)
+        bd = np.empty(B, dtype=np.bool_)
+        (post_parallel if B >= PARALLEL_MIN_BATCH else post_serial)(
+            self.q, self.v, self.forces, self.params, self.t, self.steps, cfg.max_cycles,
+            self._use_term, self._term[0], self._term[1], self._weights, cfg.force_scale,
+            self._obs_scales, self._Lobs, obs, d, bd, bd, d, d, d, self._qd, self._dqd, self._ddqd)
+        return obs
 
     def _observations(self, qd, dqd, ddqd) -> np.ndarray:
         """Per-agent observations (B, N, 18 + N), object frame, scaled to order 1:

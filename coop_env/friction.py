@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .geometry import Body, cross2
 
@@ -109,17 +110,54 @@ def random_pressure(
     log-polynomial coefficients; the field is redrawn weaker (and an unreachable centre moved
     towards the centroid) until it is positive everywhere; uniform pressure is the last resort."""
     centre = np.zeros(2) if centre is None else np.asarray(centre, float)
-    scale = body.radius
     c = rng.normal(0.0, strength, size=5) * np.array([1.0, 1.0, 0.7, 0.7, 0.7])
+    c, lam, ok = _fit_pressure(c, centre.astype(float), float(body.radius), quad.points[:, 0].copy(),
+                               quad.points[:, 1].copy(), quad.areas, body.vertices[:, 0].copy(),
+                               body.vertices[:, 1].copy())
+    return PressureField(c, lam, body.radius) if ok else uniform_pressure(body)
+
+
+@njit(cache=True)
+def _fit_pressure(c, centre, scale, px, py, areas, vx, vy):
+    """``random_pressure``'s retry loop, compiled (it dominated the per-episode reset cost):
+    returns the final coefficients, the tilt ``lam`` and whether a positive field was found."""
+    c = c.copy()
+    centre = centre.copy()
+    K = px.shape[0]
+    lam = np.zeros(2)
     for attempt in range(40):
-        if attempt and attempt % 10 == 0:
-            centre = 0.5 * centre  # an offset the polygon cannot carry positively: move it in
-        g = PressureField(c, np.zeros(2), scale).density(quad.points)
-        lam = _centre_tilt(g, quad, centre)
-        if np.all(1.0 + body.vertices @ lam > 0.05) and np.all(1.0 + quad.points @ lam > 0.05):
-            return PressureField(c, lam, scale)
-        c = 0.7 * c
-    return uniform_pressure(body)
+        if attempt > 0 and attempt % 10 == 0:
+            centre *= 0.5  # an offset the polygon cannot carry positively: move it in
+        m0 = 0.0
+        m1 = 0.0
+        s00 = 0.0
+        s01 = 0.0
+        s10 = 0.0
+        s11 = 0.0
+        for k in range(K):
+            x, y = px[k] / scale, py[k] / scale
+            g = np.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y)) * areas[k]
+            dx, dy = px[k] - centre[0], py[k] - centre[1]
+            m0 += g * dx
+            m1 += g * dy
+            s00 += g * dx * px[k]
+            s01 += g * dx * py[k]
+            s10 += g * dy * px[k]
+            s11 += g * dy * py[k]
+        det = s00 * s11 - s01 * s10
+        lam[0] = -(s11 * m0 - s01 * m1) / det
+        lam[1] = -(-s10 * m0 + s00 * m1) / det
+        ok = True
+        for k in range(vx.shape[0]):
+            if 1.0 + vx[k] * lam[0] + vy[k] * lam[1] <= 0.05:
+                ok = False
+        for k in range(K):
+            if 1.0 + px[k] * lam[0] + py[k] * lam[1] <= 0.05:
+                ok = False
+        if ok:
+            return c, lam, True
+        c *= 0.7
+    return c, lam, False
 
 
 def friction_wrench(
