@@ -7,6 +7,7 @@ wrench block is ``W_i = [[n, t], [L x n, L x t]]`` (3x2, body frame).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,7 +64,7 @@ class Body:
     def edge(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         return self.vertices[i], self.vertices[(i + 1) % self.n_edges]
 
-    @property
+    @functools.cached_property
     def radius(self) -> float:
         """Largest distance from the centroid to a vertex."""
         return float(np.max(np.linalg.norm(self.vertices, axis=1)))

@@ -298,13 +298,29 @@ def stick_hull(rx: np.ndarray, ry: np.ndarray, cw: np.ndarray, sF: np.ndarray,
     """Per-env ``(F_lim, c_x, c_y, P_x, P_y, P_t)`` of the scaled limit set ``S LS`` used by the
     at-rest test: ``F_lim = sum c_k``, ``c`` the centre of pressure, ``P`` the friction wrench
     magnitude of pure rotation about the centroid (``sum c_k (-z x r_k / |r_k|, |r_k|)``)."""
-    r = np.hypot(rx, ry)
-    r = np.where(r > 0, r, np.inf)
-    flim = cw.sum(1)
-    cx = (cw * rx).sum(1) / flim
-    cy = (cw * ry).sum(1) / flim
-    px = (cw * (-ry / r)).sum(1)
-    py = (cw * (rx / r)).sum(1)
-    pt = (cw * np.hypot(rx, ry)).sum(1)
-    ratio = sT / sF
-    return np.stack([sF * flim, cx * ratio, cy * ratio, sF * px, sF * py, sT * pt], axis=1)
+    out = np.empty((cw.shape[0], 6))
+    _stick_hull(rx, ry, np.ascontiguousarray(cw), sF, sT, out)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _stick_hull(rx, ry, cw, sF, sT, out):
+    for b in range(cw.shape[0]):
+        flim = cx = cy = px = py = pt = 0.0
+        for k in range(rx.shape[0]):
+            r = math.sqrt(rx[k] * rx[k] + ry[k] * ry[k])
+            c = cw[b, k]
+            flim += c
+            cx += c * rx[k]
+            cy += c * ry[k]
+            pt += c * r
+            if r > 0.0:
+                px -= c * ry[k] / r
+                py += c * rx[k] / r
+        ratio = sT[b] / sF[b]
+        out[b, 0] = sF[b] * flim
+        out[b, 1] = cx / flim * ratio
+        out[b, 2] = cy / flim * ratio
+        out[b, 3] = sF[b] * px
+        out[b, 4] = sF[b] * py
+        out[b, 5] = sT[b] * pt

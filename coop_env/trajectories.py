@@ -17,6 +17,7 @@ N_SIN = 3
 C0, C1, D, T_BLEND = 0, 1, 2, 3
 AMP, FREQ, PHASE = 4, 4 + N_SIN, 4 + 2 * N_SIN
 N_PARAMS = 4 + 3 * N_SIN
+N_DRAWS = 6 + 9 * N_SIN  # uniforms drawn per episode
 
 TASKS = ("paper", "circle", "figure8", "line", "random", "hold")
 
@@ -68,41 +69,45 @@ def sample_trajectory(task: str, rng: np.random.Generator) -> tuple[np.ndarray, 
         _sin(p, 1, 0, 1.0, 1.0, np.pi / 2)
         _sin(p, 2, 0, 0.5, 1.0, 0.0)
         return p, np.array([1.0, 0.5, 0.2])
-    centre = rng.uniform(-0.2, 0.2, size=2)
-    p[0, C0], p[1, C0] = centre
-    p[2, C0] = rng.uniform(-np.pi, np.pi)
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+    u = rng.random(N_DRAWS).tolist()  # one draw per episode: u[0:3] pose, u[3:6] offset, u[6:] task
+
+    def U(i: int, lo: float, hi: float) -> float:
+        return lo + (hi - lo) * u[i]
+
+    p[0, C0], p[1, C0], p[2, C0] = U(0, -0.2, 0.2), U(1, -0.2, 0.2), U(2, -np.pi, np.pi)
     if task == "circle":
-        r = rng.uniform(0.15, 0.3)
-        w = 2 * np.pi / rng.uniform(8.0, 16.0) * rng.choice([-1.0, 1.0])
-        ph = rng.uniform(0, 2 * np.pi)
+        r = U(6, 0.15, 0.3)
+        w = 2 * np.pi / U(7, 8.0, 16.0) * (1.0 if u[8] < 0.5 else -1.0)
+        ph = U(9, 0, 2 * np.pi)
         _sin(p, 0, 0, r, w, ph + np.pi / 2)
         _sin(p, 1, 0, r, w, ph)
-        p[2, C1] = w * rng.uniform(-0.5, 0.5)
+        p[2, C1] = w * U(10, -0.5, 0.5)
     elif task == "figure8":
-        a, b = rng.uniform(0.15, 0.3), rng.uniform(0.08, 0.15)
-        w = 2 * np.pi / rng.uniform(10.0, 16.0)
+        a, b = U(6, 0.15, 0.3), U(7, 0.08, 0.15)
+        w = 2 * np.pi / U(8, 10.0, 16.0)
         _sin(p, 0, 0, a, w, 0.0)
         _sin(p, 1, 0, b, 2 * w, 0.0)
         _sin(p, 2, 0, 0.3, w, 0.0)
     elif task == "line":
-        speed, ang = rng.uniform(0.03, 0.1), rng.uniform(0, 2 * np.pi)
+        speed, ang = U(6, 0.03, 0.1), U(7, 0, 2 * np.pi)
         p[0, C1], p[1, C1] = speed * np.cos(ang), speed * np.sin(ang)
-        p[2, C1] = rng.uniform(-0.1, 0.1)
+        p[2, C1] = U(8, -0.1, 0.1)
     elif task == "random":
+        i = 6
         for axis, scale in ((0, 0.1), (1, 0.1), (2, 0.3)):
             for j in range(N_SIN):
-                w = rng.uniform(0.2, 1.2)
-                _sin(p, axis, j, rng.uniform(0.3, 1.0) * scale / (1 + j), w, rng.uniform(0, 2 * np.pi))
+                _sin(p, axis, j, U(i, 0.3, 1.0) * scale / (1 + j), U(i + 1, 0.2, 1.2),
+                     U(i + 2, 0, 2 * np.pi))
+                i += 3
     elif task == "hold":
-        dist, ang = rng.uniform(0.1, 0.3), rng.uniform(0, 2 * np.pi)
+        dist, ang = U(6, 0.1, 0.3), U(7, 0, 2 * np.pi)
         p[0, D], p[1, D] = dist * np.cos(ang), dist * np.sin(ang)
-        p[2, D] = rng.uniform(-0.5, 0.5)
-        p[:, T_BLEND] = rng.uniform(2.0, 4.0)
-    else:
-        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+        p[2, D] = U(8, -0.5, 0.5)
+        p[:, T_BLEND] = U(9, 2.0, 4.0)
     q0 = p[:, C0] + (p[:, AMP:FREQ] * np.sin(p[:, PHASE:])).sum(-1)  # q(0); blend is 0 at t=0
-    off = np.concatenate([rng.uniform(-0.02, 0.02, 2), rng.uniform(-0.05, 0.05, 1)])
-    return p, q0 + off
+    return p, q0 + np.array([U(3, -0.02, 0.02), U(4, -0.02, 0.02), U(5, -0.05, 0.05)])
 
 
 def start_pose(params: np.ndarray) -> np.ndarray:
