@@ -66,6 +66,7 @@ class CoopPushCore:
         self.quad = polygon_quadrature(cfg.body, cfg.quadrature)
         self._rx = np.ascontiguousarray(self.quad.points[:, 0])
         self._ry = np.ascontiguousarray(self.quad.points[:, 1])
+        self._rx32, self._ry32 = self._rx.astype(np.float32), self._ry.astype(np.float32)
         #: cell-extent smoothing length l of v/|v| (physics.py), metres
         self.smoothing_length = float(CELL_SMOOTHING * np.sqrt(self.quad.areas.mean()))
         self._l2 = self.smoothing_length**2
@@ -85,6 +86,7 @@ class CoopPushCore:
         self.mass = np.full(B, cfg.body.mass)
         self.inertia = np.full(B, cfg.body.inertia)
         self.cw = np.zeros((B, K))
+        self._cw32 = np.zeros((B, K), dtype=np.float32)
         self.mu = np.zeros(B)
         self.sF = np.ones(B)
         self.sT = np.ones(B)
@@ -159,6 +161,7 @@ class CoopPushCore:
             self.fields[i] = d.field
             self._newton_cache[i] = 0.0
         ids = np.fromiter(ids, dtype=np.int64)
+        self._cw32[ids] = self.cw[ids]
         self._stick[ids] = stick_hull(self._rx, self._ry, self.cw[ids], self.sF[ids], self.sT[ids])
         return self.observations()
 
@@ -214,7 +217,7 @@ class CoopPushCore:
         (forces_parallel if par else forces_serial)(
             a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb)
         self.forces = forces
-        integrate(self.q, self.v, fb, self.mass, self.inertia, self._rx, self._ry, self.cw,
+        integrate(self.q, self.v, fb, self.mass, self.inertia, self._rx32, self._ry32, self._cw32,
                   self.sF, self.sT, self._stick, self._newton_cache, cfg.physics_dt,
                   cfg.n_substeps, self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER, NEWTON_TOL,
                   self.friction, self.friction_power, self.newton_iters)
@@ -329,7 +332,8 @@ class CoopPushCore:
 
     # ------------------------------------------------------------------ snapshot
     _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
-                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache")
+                    "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache",
+                    "_cw32")
 
     def get_snapshot(self) -> dict[str, Any]:
         return {k: getattr(self, k).copy() for k in self._STATE_ATTRS}
