@@ -138,6 +138,7 @@ class CoopPushParallelEnv(ParallelEnv):
         self.state_space = observation_box(STATE_BASE + 2 * n)
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._act = np.zeros((1, n, 2))
+        self._normalized = self.core.cfg.action_mode == "normalized"
         self._renderer = None
         self._has_reset = False
         self.observation_spaces = {a: self.observation_space(a) for a in self.possible_agents}
@@ -207,7 +208,8 @@ class CoopPushParallelEnv(ParallelEnv):
         """One control period (``control_dt``); returns PettingZoo's five dicts."""
         buf = self._gather(actions)
         core = self.core
-        obs, rew, term, _, info = core.step(buf)
+        # _gather validated shape, dtype and finiteness into a float64 buffer: skip core.step's checks
+        obs, rew, term, _, info = core._advance(buf, self._normalized)
         agents = self.agents
         terminated = bool(term[0])
         truncated = (not terminated) and int(core.steps[0]) >= self.max_cycles
