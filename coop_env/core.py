@@ -13,9 +13,9 @@ import numpy as np
 
 from . import trajectories as traj
 from .config import EnvConfig, make_config
-from .friction import GRAVITY, cell_weights, polygon_quadrature
+from .friction import GRAVITY, PressureField, polygon_quadrature
 from .physics import PARALLEL_MIN_BATCH, integrate, stick_hull
-from .presets import draw_friction
+from .presets import N_NORMAL, N_UNIFORM, draw_frictions
 from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial
 
 POS_SCALE = 0.1  # m
@@ -30,6 +30,20 @@ NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocit
 STATE_BASE = 16
 
 __all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE"]
+
+
+class _Fields:
+    """Read-only sequence of the envs' pressure fields (for rendering and tests)."""
+
+    def __init__(self, core: CoopPushCore):
+        self._core = core
+
+    def __len__(self) -> int:
+        return self._core.num_envs
+
+    def __getitem__(self, i: int) -> PressureField:
+        c = self._core
+        return PressureField(c._coef[i].copy(), c._lam[i].copy(), c.body.radius)
 
 
 def _check_seed(seed: Any) -> None:
@@ -91,7 +105,10 @@ class CoopPushCore:
         self.sF = np.ones(B)
         self.sT = np.ones(B)
         self.mu_f_true = np.full(B, cfg.mu_f)
-        self.fields: list[Any] = [None] * B
+        self._coef = np.zeros((B, 5))
+        self._lam = np.zeros((B, 2))
+        #: the pressure field of each env (``fields[i]``), built on demand from its parameters
+        self.fields = _Fields(self)
         self._stick = np.zeros((B, 6))
         self._newton_cache = np.zeros((B, 14))
         # diagnostics of the last step
@@ -136,33 +153,49 @@ class CoopPushCore:
         observations (B, N, obs_dim) of all environments."""
         if seed is not None:
             self.seed(seed)
-        ids = range(self.num_envs) if env_ids is None else np.atleast_1d(env_ids)
+        if env_ids is None:
+            ids = np.arange(self.num_envs)
+        else:
+            ids = np.atleast_1d(np.asarray(env_ids))
+            if ids.dtype == np.bool_:
+                ids = np.flatnonzero(ids)
+            if ids.dtype.kind not in "iu" or (ids.size and (ids.min() < 0 or ids.max() >= self.num_envs)):
+                raise ValueError(f"env_ids must be indices in [0, {self.num_envs}), got {env_ids!r}")
+        n = len(ids)
+        if n == 0:
+            return self.observations()
         cfg = self.cfg
-        for i in ids:
+        # each env draws a fixed block from its own generator; the rest is vectorised
+        u = np.empty((n, traj.N_DRAWS + N_UNIFORM))
+        z = np.empty((n, N_NORMAL))
+        for j, i in enumerate(ids.tolist()):
             rng = self._rngs[i]
-            p, q0 = traj.sample_trajectory(cfg.task, rng)
-            d = draw_friction(cfg.preset, cfg.body, self.quad, rng)
-            self.params[i] = p
-            self.q[i] = q0
-            self.v[i] = 0.0
-            self.t[i] = 0.0
-            self.steps[i] = 0
-            self.forces[i] = 0.0
-            self.done[i] = False
-            m = cfg.body.mass * d.mass_scale
-            self.mass[i] = m
-            self.inertia[i] = cfg.body.inertia * d.mass_scale
-            self.mu[i] = d.mu
-            self.cw[i] = d.mu * cell_weights(d.field, self.quad, m * GRAVITY)
-            if not (np.all(self.cw[i] >= 0) and np.isfinite(self.cw[i]).all()):
-                raise RuntimeError(f"pressure draw of env {i} is not non-negative: {d.field}")
-            self.sF[i], self.sT[i] = d.force_scale, d.torque_scale
-            self.mu_f_true[i] = cfg.mu_f * d.mu_f_scale
-            self.fields[i] = d.field
-            self._newton_cache[i] = 0.0
-        ids = np.fromiter(ids, dtype=np.int64)
-        self._cw32[ids] = self.cw[ids]
-        self._stick[ids] = stick_hull(self._rx, self._ry, self.cw[ids], self.sF[ids], self.sT[ids])
+            u[j] = rng.random(traj.N_DRAWS + N_UNIFORM)
+            z[j] = rng.standard_normal(N_NORMAL)
+        params, q0 = traj.sample_trajectories(cfg.task, u[:, :traj.N_DRAWS])
+        sel = slice(ids[0], ids[0] + 1) if n == 1 else ids  # basic indexing is cheaper
+        d = draw_frictions(cfg.preset, cfg.body, self.quad, u[:, traj.N_DRAWS:], z)
+        self.params[sel] = params
+        self.q[sel] = q0
+        self.v[sel] = 0.0
+        self.t[sel] = 0.0
+        self.steps[sel] = 0
+        self.forces[sel] = 0.0
+        self.done[sel] = False
+        m = cfg.body.mass * d.mass_scale
+        self.mass[sel] = m
+        self.inertia[sel] = cfg.body.inertia * d.mass_scale
+        self.mu[sel] = d.mu
+        cw = (d.mu * m * GRAVITY)[:, None] * d.loads
+        if not (np.all(cw >= 0) and np.isfinite(cw).all()):
+            raise RuntimeError(f"pressure draw of envs {ids.tolist()} is not non-negative")
+        self.cw[sel] = cw
+        self._cw32[sel] = cw
+        self.sF[sel], self.sT[sel] = d.force_scale, d.torque_scale
+        self.mu_f_true[sel] = cfg.mu_f * d.mu_f_scale
+        self._coef[sel], self._lam[sel] = d.coef, d.lam
+        self._newton_cache[sel] = 0.0
+        self._stick[sel] = stick_hull(self._rx, self._ry, cw, self.sF[sel], self.sT[sel])
         return self.observations()
 
     # ------------------------------------------------------------------ stepping
@@ -333,7 +366,7 @@ class CoopPushCore:
     # ------------------------------------------------------------------ snapshot
     _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
                     "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache",
-                    "_cw32")
+                    "_cw32", "_coef", "_lam")
 
     def get_snapshot(self) -> dict[str, Any]:
         return {k: getattr(self, k).copy() for k in self._STATE_ATTRS}

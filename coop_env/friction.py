@@ -160,6 +160,29 @@ def _fit_pressure(c, centre, scale, px, py, areas, vx, vy):
     return c, lam, False
 
 
+@njit(cache=True)
+def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
+    """Batched :func:`random_pressure` fit: for each row, the positive field's coefficients,
+    tilt and normalised cell loads (sum 1); uniform pressure where no positive field exists."""
+    K = px.shape[0]
+    for j in range(coefs.shape[0]):
+        c, lam, ok = _fit_pressure(coefs[j], centres[j], scale, px, py, areas, vx, vy)
+        if not ok:
+            c[:] = 0.0
+            lam[:] = 0.0
+        tot = 0.0
+        for k in range(K):
+            x, y = px[k] / scale, py[k] / scale
+            g = (np.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
+                 * (1.0 + px[k] * lam[0] + py[k] * lam[1]) * areas[k])
+            out_loads[j, k] = g
+            tot += g
+        for k in range(K):
+            out_loads[j, k] /= tot
+        out_coef[j] = c
+        out_lam[j] = lam
+
+
 def friction_wrench(
     twist: np.ndarray, points: np.ndarray, weights: np.ndarray, eps: float = 0.0,
     smoothing_length: float = 0.0,

@@ -21,7 +21,8 @@ N_DRAWS = 6 + 9 * N_SIN  # uniforms drawn per episode
 
 TASKS = ("paper", "circle", "figure8", "line", "random", "hold")
 
-__all__ = ["TASKS", "N_PARAMS", "sample_trajectory", "evaluate", "start_pose"]
+__all__ = ["TASKS", "N_PARAMS", "N_DRAWS", "sample_trajectory", "sample_trajectories", "evaluate",
+           "start_pose"]
 
 
 def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -45,12 +46,16 @@ def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return q + Dl * np.where(has, s, 0.0), dq + Dl * ds, ddq + Dl * dds
 
 
-def _sin(p: np.ndarray, axis: int, j: int, amp: float, w: float, phase: float) -> None:
-    p[axis, AMP + j], p[axis, FREQ + j], p[axis, PHASE + j] = amp, w, phase
-
-
 def sample_trajectory(task: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Parameters (3, N_PARAMS) and the object's start pose (3,) (at rest) for ``task``.
+    """Parameters (3, N_PARAMS) and the object's start pose (3,) (at rest) for ``task``; one
+    block of ``N_DRAWS`` uniforms from ``rng`` (see :func:`sample_trajectories`)."""
+    p, q0 = sample_trajectories(task, rng.random((1, N_DRAWS)))
+    return p[0], q0[0]
+
+
+def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised draw: parameters (n, 3, N_PARAMS) and start poses (n, 3) from uniforms
+    ``u`` (n, N_DRAWS) in [0, 1).
 
     - ``paper``: X = sin t, Y = cos t, theta = 0.5 sin t; start (1, 0.5, 0.2) (Section IV).
     - ``circle``: radius 0.15-0.3 m, period 8-16 s, random centre, phase and direction; theta
@@ -61,53 +66,58 @@ def sample_trajectory(task: str, rng: np.random.Generator) -> tuple[np.ndarray, 
     - ``hold``: a minimum-jerk move to a random pose 0.1-0.3 m away within 2-4 s, then hold.
 
     Except for ``paper``, the start pose is the reference's initial pose plus a small offset
-    (up to 2 cm, 0.05 rad).
+    (up to 2 cm, 0.05 rad). Columns: ``u[:, 0:3]`` pose, ``u[:, 3:6]`` offset, ``u[:, 6:]`` task.
     """
-    p = np.zeros((3, N_PARAMS))
-    if task == "paper":
-        _sin(p, 0, 0, 1.0, 1.0, 0.0)
-        _sin(p, 1, 0, 1.0, 1.0, np.pi / 2)
-        _sin(p, 2, 0, 0.5, 1.0, 0.0)
-        return p, np.array([1.0, 0.5, 0.2])
     if task not in TASKS:
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-    u = rng.random(N_DRAWS).tolist()  # one draw per episode: u[0:3] pose, u[3:6] offset, u[6:] task
+    u = np.asarray(u, dtype=float)
+    n = u.shape[0]
+    p = np.zeros((n, 3, N_PARAMS))
 
-    def U(i: int, lo: float, hi: float) -> float:
-        return lo + (hi - lo) * u[i]
+    def U(i: int, lo: float, hi: float) -> np.ndarray:
+        return lo + (hi - lo) * u[:, i]
 
-    p[0, C0], p[1, C0], p[2, C0] = U(0, -0.2, 0.2), U(1, -0.2, 0.2), U(2, -np.pi, np.pi)
+    def sin_term(axis: int, j: int, amp, w, phase) -> None:
+        p[:, axis, AMP + j], p[:, axis, FREQ + j], p[:, axis, PHASE + j] = amp, w, phase
+
+    if task == "paper":
+        sin_term(0, 0, 1.0, 1.0, 0.0)
+        sin_term(1, 0, 1.0, 1.0, np.pi / 2)
+        sin_term(2, 0, 0.5, 1.0, 0.0)
+        return p, np.tile([1.0, 0.5, 0.2], (n, 1))
+    p[:, 0, C0], p[:, 1, C0], p[:, 2, C0] = U(0, -0.2, 0.2), U(1, -0.2, 0.2), U(2, -np.pi, np.pi)
     if task == "circle":
         r = U(6, 0.15, 0.3)
-        w = 2 * np.pi / U(7, 8.0, 16.0) * (1.0 if u[8] < 0.5 else -1.0)
+        w = 2 * np.pi / U(7, 8.0, 16.0) * np.where(u[:, 8] < 0.5, 1.0, -1.0)
         ph = U(9, 0, 2 * np.pi)
-        _sin(p, 0, 0, r, w, ph + np.pi / 2)
-        _sin(p, 1, 0, r, w, ph)
-        p[2, C1] = w * U(10, -0.5, 0.5)
+        sin_term(0, 0, r, w, ph + np.pi / 2)
+        sin_term(1, 0, r, w, ph)
+        p[:, 2, C1] = w * U(10, -0.5, 0.5)
     elif task == "figure8":
         a, b = U(6, 0.15, 0.3), U(7, 0.08, 0.15)
         w = 2 * np.pi / U(8, 10.0, 16.0)
-        _sin(p, 0, 0, a, w, 0.0)
-        _sin(p, 1, 0, b, 2 * w, 0.0)
-        _sin(p, 2, 0, 0.3, w, 0.0)
+        sin_term(0, 0, a, w, 0.0)
+        sin_term(1, 0, b, 2 * w, 0.0)
+        sin_term(2, 0, 0.3, w, 0.0)
     elif task == "line":
         speed, ang = U(6, 0.03, 0.1), U(7, 0, 2 * np.pi)
-        p[0, C1], p[1, C1] = speed * np.cos(ang), speed * np.sin(ang)
-        p[2, C1] = U(8, -0.1, 0.1)
+        p[:, 0, C1], p[:, 1, C1] = speed * np.cos(ang), speed * np.sin(ang)
+        p[:, 2, C1] = U(8, -0.1, 0.1)
     elif task == "random":
         i = 6
         for axis, scale in ((0, 0.1), (1, 0.1), (2, 0.3)):
             for j in range(N_SIN):
-                _sin(p, axis, j, U(i, 0.3, 1.0) * scale / (1 + j), U(i + 1, 0.2, 1.2),
-                     U(i + 2, 0, 2 * np.pi))
+                sin_term(axis, j, U(i, 0.3, 1.0) * scale / (1 + j), U(i + 1, 0.2, 1.2),
+                         U(i + 2, 0, 2 * np.pi))
                 i += 3
     elif task == "hold":
         dist, ang = U(6, 0.1, 0.3), U(7, 0, 2 * np.pi)
-        p[0, D], p[1, D] = dist * np.cos(ang), dist * np.sin(ang)
-        p[2, D] = U(8, -0.5, 0.5)
-        p[:, T_BLEND] = U(9, 2.0, 4.0)
-    q0 = p[:, C0] + (p[:, AMP:FREQ] * np.sin(p[:, PHASE:])).sum(-1)  # q(0); blend is 0 at t=0
-    return p, q0 + np.array([U(3, -0.02, 0.02), U(4, -0.02, 0.02), U(5, -0.05, 0.05)])
+        p[:, 0, D], p[:, 1, D] = dist * np.cos(ang), dist * np.sin(ang)
+        p[:, 2, D] = U(8, -0.5, 0.5)
+        p[:, :, T_BLEND] = U(9, 2.0, 4.0)[:, None]
+    q0 = p[..., C0] + (p[..., AMP:FREQ] * np.sin(p[..., PHASE:])).sum(-1)  # blend is 0 at t=0
+    off = np.stack([U(3, -0.02, 0.02), U(4, -0.02, 0.02), U(5, -0.05, 0.05)], axis=1)
+    return p, q0 + off
 
 
 def start_pose(params: np.ndarray) -> np.ndarray:
