@@ -120,7 +120,7 @@ def _objective(x0, x1, x2, sx, sy, sw, mx, mw, h, dt):
             mx + h * H00, h * H01, h * H02, mx + h * H11, h * H12, mw + h * H22)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2,
                        max_iter, tol, accept_tol):
     """Newton solve of the backward-Euler friction step from the start ``x`` whose
