@@ -16,7 +16,7 @@ from .config import EnvConfig, make_config
 from .friction import GRAVITY, PressureField, polygon_quadrature
 from .physics import PARALLEL_MIN_BATCH, integrate, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_frictions
-from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial
+from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial, post_subset
 
 POS_SCALE = 0.1  # m
 THETA_SCALE = 0.5  # rad
@@ -111,6 +111,7 @@ class CoopPushCore:
         self.fields = _Fields(self)
         self._stick = np.zeros((B, 6))
         self._newton_cache = np.zeros((B, 14))
+        self._last_obs: np.ndarray | None = None  # observations of the last step or reset
         # diagnostics of the last step
         self.friction = np.zeros((B, 3))
         self.friction_power = np.zeros(B)
@@ -149,8 +150,9 @@ class CoopPushCore:
                 None if s is None else int(s)).spawn(1)[0])
 
     def reset(self, seed: int | None = None, env_ids: Any = None) -> np.ndarray:
-        """Reset ``env_ids`` (default all); ``seed`` reseeds all generators first. Returns the
-        observations (B, N, obs_dim) of all environments."""
+        """Reset ``env_ids`` (default all; indices or a boolean mask); ``seed`` reseeds all
+        generators first. Returns the observations (B, N, obs_dim) of all environments (after a
+        partial reset, the rows of the other envs are those their last step returned)."""
         if seed is not None:
             self.seed(seed)
         if env_ids is None:
@@ -196,7 +198,18 @@ class CoopPushCore:
         self._coef[sel], self._lam[sel] = d.coef, d.lam
         self._newton_cache[sel] = 0.0
         self._stick[sel] = stick_hull(self._rx, self._ry, cw, self.sF[sel], self.sT[sel])
-        return self.observations()
+        if self._last_obs is not None and n < self.num_envs // 4:
+            # partial reset: the other rows are those the last step returned
+            obs = self._last_obs.copy()
+            d1, b1 = np.empty(self.num_envs), np.empty(self.num_envs, dtype=np.bool_)
+            post_subset(ids.astype(np.int64), self.q, self.v, self.forces, self.params, self.t,
+                        self.steps, cfg.max_cycles, self._use_term, self._term[0], self._term[1],
+                        self._weights, cfg.force_scale, self._obs_scales, self._Lobs, obs, d1, b1,
+                        b1, d1, d1, d1, self._qd, self._dqd, self._ddqd)
+        else:
+            obs = self.observations()
+        self._last_obs = obs
+        return obs
 
     # ------------------------------------------------------------------ stepping
     def action_to_forces(self, actions: np.ndarray) -> np.ndarray:
@@ -265,6 +278,7 @@ class CoopPushCore:
             self._obs_scales, self._Lobs, obs, reward, terminated, truncated, ep, eth, maxfn,
             self._qd, self._dqd, self._ddqd)
         self.done = terminated | truncated
+        self._last_obs = obs
         info = {
             "pos_err": ep,
             "theta_err": eth,
@@ -374,3 +388,4 @@ class CoopPushCore:
     def set_snapshot(self, snap: dict[str, Any]) -> None:
         for k in self._STATE_ATTRS:
             setattr(self, k, snap[k].copy())
+        self._last_obs = None

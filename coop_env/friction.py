@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .geometry import Body, cross2
 
@@ -160,12 +160,12 @@ def _fit_pressure(c, centre, scale, px, py, areas, vx, vy):
     return c, lam, False
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
     """Batched :func:`random_pressure` fit: for each row, the positive field's coefficients,
     tilt and normalised cell loads (sum 1); uniform pressure where no positive field exists."""
     K = px.shape[0]
-    for j in range(coefs.shape[0]):
+    for j in prange(coefs.shape[0]):
         c, lam, ok = _fit_pressure(coefs[j], centres[j], scale, px, py, areas, vx, vy)
         if not ok:
             c[:] = 0.0

@@ -176,3 +176,14 @@ def post_serial(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, 
         _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
                   weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
                   maxfn, qd, dqd, ddqd)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def post_subset(ids, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                maxfn, qd, dqd, ddqd):
+    """``post_parallel`` restricted to the envs ``ids`` (used after a partial reset)."""
+    for j in prange(ids.shape[0]):
+        _post_env(ids[j], q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
+                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
+                  truncated, ep, eth, maxfn, qd, dqd, ddqd)

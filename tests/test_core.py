@@ -59,3 +59,19 @@ def test_force_mode_clips_to_cone_and_limits():
     core.reset(seed=0)
     core.step_forces(np.array([[[50.0, 100.0], [-3.0, 1.0], [10.0, -20.0]]]))
     np.testing.assert_allclose(core.forces[0], [[30.0, 24.0], [0.0, 0.0], [10.0, -8.0]])
+
+
+def test_partial_reset_returns_the_same_observations_as_a_full_recompute():
+    core = CoopPushCore(300, task="figure8", preset="hard")
+    core.reset(seed=1)
+    core.step(np.random.default_rng(0).uniform(-1, 1, (300, 3, 2)))
+    ids = np.array([3, 77, 150, 299])
+    obs = core.reset(env_ids=ids)
+    np.testing.assert_array_equal(obs, core.observations())
+    assert (core.steps[ids] == 0).all() and (np.delete(core.steps, ids) == 1).all()
+    mask = np.zeros(300, dtype=bool)
+    mask[[5, 6]] = True
+    core.reset(env_ids=mask)
+    assert core.steps[5] == 0 and core.steps[7] == 1
+    with pytest.raises(ValueError, match="env_ids"):
+        core.reset(env_ids=[300])
