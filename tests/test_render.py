@@ -118,14 +118,25 @@ def test_render_cli_writes_gif(tmp_path) -> None:
     assert cmd_render.run(args) == 2
 
 
-def test_render_cli_mp4_needs_ffmpeg(tmp_path, capsys) -> None:
+def test_render_cli_writes_mp4(tmp_path) -> None:
+    import imageio.v2 as imageio
+
     from train import cmd_render
 
-    try:
-        import imageio_ffmpeg  # noqa: F401
-        pytest.skip("imageio-ffmpeg is installed")
-    except ImportError:
-        pass
+    p = argparse.ArgumentParser()
+    cmd_render.add_arguments(p)
+    out = tmp_path / "a.mp4"
+    assert cmd_render.run(p.parse_args(["--out", str(out), "--seconds", "0.2"])) == 0
+    frames = imageio.mimread(out)
+    assert len(frames) >= 5 and frames[0].shape[2] == 3
+
+
+def test_render_cli_mp4_without_ffmpeg_says_what_to_install(tmp_path, capsys, monkeypatch) -> None:
+    import sys
+
+    from train import cmd_render
+
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # import now fails
     p = argparse.ArgumentParser()
     cmd_render.add_arguments(p)
     assert cmd_render.run(p.parse_args(["--out", str(tmp_path / "a.mp4")])) == 2

@@ -1,0 +1,173 @@
+"""PPO training (train/ppo.py) and loading runs back as policies (train/policies.py)."""
+
+import json
+import os
+import signal
+
+import numpy as np
+import pytest
+from stable_baselines3.common.callbacks import BaseCallback
+
+from coop_env import CoopPushCore, make_config
+from train.cli import main
+from train.policies import config_diff, load_policy
+from train.ppo import DEFAULTS, train
+
+CFG = dict(task="circle", preset="pressure", max_cycles=60)
+
+
+def tiny(mode, residual=False, **kw):
+    tc = dict(DEFAULTS)
+    tc.update(mode=mode, residual=residual, seed=1, timesteps=512, n_envs=2, n_steps=64,
+              n_minibatches=2, n_epochs=2, eval_freq=256, eval_episodes=2, checkpoint_freq=256,
+              net_arch=[16, 16])
+    if residual:
+        tc["log_std_init"] = tc["residual_log_std_init"]
+    tc.update(kw)
+    return tc
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    cfg = make_config(**CFG)
+    out = {}
+    for name, mode, res in (("shared", "shared", False), ("ctde", "ctde", False),
+                            ("residual", "shared", True)):
+        out[name] = root / name
+        train(cfg, tiny(mode, res), out[name], progress_bar=False, verbose=0)
+    # centralized through the command line
+    out["centralized"] = root / "centralized"
+    rc = main(["train", "--mode", "centralized", "--timesteps", "512", "--seed", "1",
+               "--n-envs", "2", "--n-steps", "64", "--n-minibatches", "2", "--n-epochs", "2",
+               "--max-cycles", "60", "--net-arch", "16,16", "--eval-freq", "256",
+               "--eval-episodes", "2", "--out", str(out["centralized"]), "--no-progress",
+               "--quiet"])
+    assert rc == 0
+    return out
+
+
+@pytest.mark.parametrize("name", ["shared", "centralized", "ctde", "residual"])
+def test_run_writes_loadable_checkpoint(runs, name):
+    d = runs[name]
+    for f in ("model.zip", "vecnormalize.pkl", "normalization.npz", "config.json",
+              "eval_log.csv", "evaluations.npz"):
+        assert (d / f).is_file(), f
+    assert any((d / "tb").iterdir())
+    with open(d / "config.json") as f:
+        meta = json.load(f)  # plain JSON
+    assert meta["timesteps_done"] >= 512 and not meta["interrupted"]
+    assert meta["env_config"] == make_config(**CFG).to_dict() or not config_diff(
+        meta["env_config"], make_config(**CFG).to_dict())
+    assert meta["versions"]["coop_push"]
+    assert meta["training"]["mode"] == ("shared" if name == "residual" else name)
+    B = 3
+    core = CoopPushCore(B, config=make_config(**CFG))
+    obs = core.reset(seed=4)
+    pol = load_policy(d, make_config(**CFG), num_envs=B, core=core)
+    pol.reset()
+    a1 = pol.act_batch(obs, core.state())
+    pol.reset()  # the residual's base (the planner) adapts between calls
+    a2 = pol.act_batch(obs, core.state())
+    assert a1.shape == (B, 3, 2) and np.all(np.abs(a1) <= 1)
+    np.testing.assert_array_equal(a1, a2)  # deterministic
+
+
+@pytest.mark.parametrize("name", ["shared", "ctde", "centralized"])
+def test_safe_loading_matches_sb3_loading(runs, name):
+    """Our pickle-free loader gives the same actions as SB3's PPO.load + VecNormalize.load."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.sb3_vec import CoopPushVecEnv
+
+    d = runs[name]
+    cfg = make_config(**CFG)
+    venv = CoopPushVecEnv(2, config=cfg, mode=name, seed=8)
+    raw = venv.reset()
+    vn = VecNormalize.load(str(d / "vecnormalize.pkl"), venv)
+    model = PPO.load(d / "model.zip", device="cpu")
+    ref, _ = model.predict(vn.normalize_obs(raw), deterministic=True)
+    ref = np.clip(ref, -1, 1).reshape(2, 3, 2)
+    pol = load_policy(d, cfg, num_envs=2)
+    got = pol.act_batch(venv.core.observations(), venv.core.state())
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+
+
+def test_loading_refuses_other_env_config(runs):
+    with pytest.raises(ValueError, match=r"preset"):
+        load_policy(runs["shared"], make_config(**{**CFG, "preset": "paper"}))
+    with pytest.raises(ValueError, match=r"f_max.*max_cycles|max_cycles"):
+        load_policy(runs["shared"], make_config(**{**CFG, "max_cycles": 61, "f_max": 20.0}))
+    other_reward = make_config(**CFG, reward_weights={"force": 1.0})
+    with pytest.raises(ValueError, match=r"reward_weights"):
+        load_policy(runs["shared"], other_reward)
+    assert load_policy(runs["shared"], other_reward, ignore_reward=True).config is other_reward
+    rc = main(["evaluate", "--policy", str(runs["shared"]), "--preset", "paper",
+               "--episodes", "1"])
+    assert rc == 2
+
+
+class SignalAt(BaseCallback):
+    """Sends SIGINT to this process once SB3 has counted ``at`` timesteps."""
+
+    def __init__(self, at):
+        super().__init__()
+        self.at, self.sent = at, False
+
+    def _on_step(self):
+        if not self.sent and self.num_timesteps >= self.at:
+            self.sent = True
+            os.kill(os.getpid(), signal.SIGINT)
+        return True
+
+
+def test_signal_writes_checkpoint_and_resume_reaches_total(tmp_path):
+    cfg = make_config(**CFG)
+    tc = tiny("shared", timesteps=1024)
+    d = tmp_path / "run"
+    before = signal.getsignal(signal.SIGINT)
+    meta = train(cfg, tc, d, progress_bar=False, verbose=0, callbacks=[SignalAt(3 * 300)])
+    assert signal.getsignal(signal.SIGINT) is before  # handlers restored
+    assert meta["interrupted"]
+    assert 256 <= meta["timesteps_done"] < 1024
+    rows = (d / "eval_log.csv").read_text().splitlines()
+    assert len(rows) >= 2  # header + an evaluation before the signal
+    # resumable: loads as a policy now
+    load_policy(d, cfg)
+    meta2 = train(cfg, meta["training"], d, resume=True, progress_bar=False, verbose=0)
+    assert not meta2["interrupted"]
+    rollout = tc["n_envs"] * tc["n_steps"]
+    assert 1024 <= meta2["timesteps_done"] < 1024 + rollout
+    rows2 = (d / "eval_log.csv").read_text().splitlines()
+    assert rows2[: len(rows)] == rows and len(rows2) > len(rows)  # log kept and continued
+    assert [p.name for p in (d / "tb").iterdir()] == ["PPO_1"]  # the same TensorBoard run
+    steps = [int(r.split(",")[0]) for r in rows2[1:]]
+    assert steps == sorted(steps)
+    # resuming a finished run is a no-op
+    meta3 = train(cfg, meta2["training"], d, resume=True, progress_bar=False, verbose=0)
+    assert meta3["timesteps_done"] == meta2["timesteps_done"]
+
+
+def test_train_rejects_bad_config(tmp_path):
+    with pytest.raises(ValueError, match="seed"):
+        train(make_config(**CFG), tiny("shared", seed=-1), tmp_path / "x", verbose=0)
+    with pytest.raises(ValueError, match="mode"):
+        train(make_config(**CFG), tiny("nope"), tmp_path / "y", verbose=0)
+
+
+def test_ctde_actor_reads_only_own_observation(runs):
+    import torch as th
+
+    from train.policies import CTDEPolicy
+
+    pol = load_policy(runs["ctde"], make_config(**CFG))
+    net = pol.net
+    assert isinstance(net, CTDEPolicy) and not net.share_features_extractor
+    x = th.randn(5, 21 + 22)
+    y = x.clone()
+    y[:, 21:] += 3.0  # change the global-state part only
+    with th.no_grad():
+        np.testing.assert_array_equal(net._predict(x, deterministic=True).numpy(),
+                                      net._predict(y, deterministic=True).numpy())
+        assert not th.allclose(net.predict_values(x), net.predict_values(y))  # critic sees it

@@ -1,0 +1,127 @@
+"""``coop-push demo``: the main job. Baseline and ablations, brief PPO, one report.
+
+With no arguments, on 2 CPU cores in about 10 minutes:
+
+1. evaluates the paper's planner (``baseline``) and its ablations (``pd-lp``: no neural
+   adaptation; ``qp``: minimum-sum-of-squares instead of the minimax LP; ``oracle``: true friction,
+   an upper bound) on the fixed evaluation seeds;
+2. trains PPO briefly in the centralized and shared (per-agent, one policy for all fingers)
+   modes, and a shared-mode residual policy on top of the planner;
+3. evaluates everything on the same seeds and writes ``runs/demo/report.md`` with the table
+   (IQM with 95 % bootstrap intervals, probability of improvement over the baseline) and plots,
+   prints the table and says where the report is.
+
+Default task and preset: ``circle`` with preset ``pressure`` and ``f_max`` 30 N. Circles of
+random radius, speed, centre and direction need continuous dynamic pushing (the paper's task is
+a single fixed trajectory, easy to overfit), and the ``pressure`` preset randomises the unknown
+support pressure distribution and coefficient (U[0.3, 0.7]), which is the uncertainty the
+paper's adaptive controller is built for; ``f_max`` 30 N bounds the action space so that
+normalised actions are meaningful, and lies well above the baseline's typical peak forces, so the
+comparison is about tracking and force use, not saturation.
+
+``--budget tiny`` trains a few thousand steps (for tests, seconds); ``--budget small`` about a
+tenth of the default; ``--timesteps`` overrides the per-run budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+
+BUDGETS = {
+    # per-run environment steps, evaluation episodes, n_envs, n_steps, eval points
+    "tiny": {"timesteps": 2048, "episodes": 4, "n_envs": 4, "n_steps": 64, "bootstrap": 200},
+    "small": {"timesteps": 100_000, "episodes": 16, "n_envs": 16, "n_steps": 256,
+              "bootstrap": 1000},
+    "default": {"timesteps": 1_000_000, "episodes": 32, "n_envs": 16, "n_steps": 256,
+                "bootstrap": 2000},
+}
+#: (run name, mode, residual, share of the budget)
+DEMO_RUNS = (("centralized", "centralized", False, 1.0), ("shared", "shared", False, 1.0),
+             ("shared-residual", "shared", True, 0.5))
+ANALYTIC = ("baseline", "pd-lp", "qp", "oracle")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .ppo import add_env_arguments
+
+    parser.add_argument("--budget", choices=tuple(BUDGETS), default="default",
+                        help="tiny (tests, seconds), small (~1 min), default (~6 min on 2 cores)")
+    parser.add_argument("--timesteps", type=int, default=None,
+                        help="environment steps per PPO run (overrides the budget)")
+    parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes")
+    parser.add_argument("--seed", type=int, default=0, help="training and evaluation seed")
+    parser.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
+    add_env_arguments(parser)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _clear_previous(run_dir: Path) -> None:
+    """Remove a previous demo run in ``run_dir`` (only if it is one: name starts with demo-)."""
+    cfg = run_dir / "config.json"
+    if not run_dir.exists():
+        return
+    try:
+        with open(cfg) as f:
+            name = json.load(f).get("name", "")
+    except (OSError, ValueError):
+        name = ""
+    if not str(name).startswith("demo-"):
+        raise SystemExit(f"{run_dir} exists and is not a demo run; choose another --out")
+    shutil.rmtree(run_dir)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .evaluate import format_table
+    from .ppo import DEFAULTS, env_config_from_args, train
+    from .report import compare
+
+    t0 = time.time()
+    b = dict(BUDGETS[args.budget])
+    steps = int(args.timesteps or b["timesteps"])
+    episodes = int(args.episodes or b["episodes"])
+    cfg = env_config_from_args(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    total = len(DEMO_RUNS) + 1
+    print(f"coop-push demo: task={cfg.task} preset={cfg.preset} f_max={cfg.f_max} "
+          f"budget={args.budget} ({steps} env steps per PPO run, {episodes} evaluation episodes)",
+          flush=True)
+    runs = []
+    for i, (name, mode, residual, share) in enumerate(DEMO_RUNS, start=1):
+        n = max(int(steps * share), b["n_envs"] * b["n_steps"])
+        print(f"[{i}/{total}] training PPO {name} for {n} environment steps ...", flush=True)
+        tc = dict(DEFAULTS)
+        tc.update(mode=mode, residual=residual, seed=int(args.seed), timesteps=n,
+                  n_envs=b["n_envs"], n_steps=b["n_steps"],
+                  eval_freq=max(n // 5, b["n_envs"]), eval_episodes=min(episodes, 16),
+                  checkpoint_freq=n)
+        if residual:
+            tc["log_std_init"] = tc["residual_log_std_init"]
+        run_dir = out / "runs" / name
+        _clear_previous(run_dir)
+        train(cfg, tc, run_dir, progress_bar=not args.no_progress, verbose=1,
+              name=f"demo-{name}")
+        runs.append(run_dir)
+    print(f"[{total}/{total}] evaluating the baseline, its ablations {ANALYTIC[1:]} and the PPO "
+          f"runs on the same {episodes} seeds; writing the report ...", flush=True)
+    notes = (f"Produced by `coop-push demo --budget {args.budget}` in "
+             "{wall} on this machine. PPO runs are brief (one training seed each), so their "
+             "numbers show what a short run reaches, not what PPO can reach; see "
+             "`docs/results.md` for the longer multi-seed run.")
+    res = compare(runs, out, analytic=ANALYTIC, episodes=episodes, seed=int(args.seed),
+                  config=cfg, n_boot=b["bootstrap"], verbose=True, title="coop-push demo",
+                  notes=notes.replace("{wall}", "WALL"))
+    wall = time.time() - t0
+    md = (out / "report.md").read_text().replace("WALL", f"{wall / 60:.1f} min")
+    (out / "report.md").write_text(md)
+    print()
+    print(format_table(res["aggregates"], markdown=False))
+    print()
+    print(f"IQM [95% bootstrap CI] over {episodes} evaluation episodes; "
+          f"wall clock {wall / 60:.1f} min")
+    print(f"report: {out / 'report.md'}")
+    return 0

@@ -1,0 +1,332 @@
+"""Stable-Baselines3 ``VecEnv`` adapters over the batched core :class:`coop_env.CoopPushCore`.
+
+One core with ``M`` environments is stepped at once (no ``M`` separate env objects, no
+SuperSuit); its ``M x N`` agents are laid out on SB3 "slots" according to ``mode``:
+
+- ``shared``: ``M * N`` slots, slot ``k`` = env ``k // N``, agent ``k % N``; slot observation the
+  agent's own observation ``(18 + N,)`` (the agent one-hot is part of it); slot action ``(2,)``.
+- ``centralized``: ``M`` slots; all agents' observations concatenated ``(N (18 + N),)``; action
+  ``(2 N,)`` = agent 0's ``(a_n, a_t)``, then agent 1's, ...
+- ``ctde``: ``M * N`` slots as ``shared``; slot observation ``[own observation (18 + N), global
+  state core.state() (16 + 2 N)]``; slot action ``(2,)``.
+
+In ``ctde`` mode the actor only reads the first ``18 + N`` entries of the slot observation (see
+:class:`train.policies.CTDEPolicy`); the critic reads all of it (MAPPO-style centralized
+value function, decentralised execution).
+
+Rewards: the team reward (paper eq. 2 tracking plus force objective, see ``coop_env.core``) is
+given to every slot of an environment.
+
+Episodes and SB3's episode bookkeeping: each slot is its own "episode stream". In ``shared`` and
+``ctde`` modes the N slots of one environment end together and all carry the team return, so
+``VecMonitor``'s ``ep_rew_mean`` / ``ep_len_mean`` and ``evaluate_policy``'s mean reward are the
+team's mean episode return and length (each environment counted N times; the mean is unchanged).
+``evaluate_policy(n_eval_episodes=k)`` counts slot-episodes: ``k`` slot-episodes are
+``k / N`` environment episodes. Use :mod:`train.evaluate` for the evaluation protocol.
+
+Auto-reset follows SB3: when an environment ends, its slots report ``done=True``, the info holds
+``"terminal_observation"`` (the last observation of the finished episode) and
+``"TimeLimit.truncated"`` is ``True`` only when the episode was cut by ``max_cycles`` and not
+terminated (failure); the returned observation is the first one of the next episode.
+
+Seeding: ``seed(s)`` (or the ``seed`` argument) takes effect at the next ``reset()``, which
+reseeds the core (environment ``i`` uses ``SeedSequence(s).spawn(M)[i]``). With
+``fixed_seed=True`` every ``reset()`` reseeds with the same seed, so an evaluation env replays the
+same held-out episodes at each evaluation (used by ``EvalCallback`` in :mod:`train.ppo`).
+
+Residual (``residual=True``): the applied action is ``clip(a_baseline + residual_scale * a, -1,
+1)``, where ``a_baseline`` comes from ``baselines.policy.make_policy("baseline", cfg, M)``
+evaluated on ``core.observations()`` and ``core.state()`` before each step.
+
+SB3 2.9 ships a checker for single Gymnasium envs only (``stable_baselines3.common.env_checker.
+check_env``); :func:`check_vecenv` runs the equivalent checks on a ``VecEnv`` (spaces, shapes,
+dtypes, auto-reset, infos, ``VecCheckNan``) and is used in the tests.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+
+from coop_env import CoopPushCore, EnvConfig, make_config
+
+MODES = ("shared", "centralized", "ctde")
+
+__all__ = ["MODES", "CoopPushVecEnv", "check_vecenv", "make_baseline_policy"]
+
+
+def make_baseline_policy(cfg: EnvConfig, num_envs: int, core: CoopPushCore | None = None):
+    """The paper's planner as a batched policy (``baselines.policy.make_policy("baseline")``)."""
+    from baselines.policy import make_policy  # baselines sits below train; imported lazily
+
+    return make_policy("baseline", cfg, num_envs, core=core)
+
+
+class CoopPushVecEnv(VecEnv):
+    """SB3 ``VecEnv`` on one batched core (see the module docstring for the slot layout).
+
+    Arguments:
+        num_envs: number of simulated environments ``M`` (not slots; see ``num_envs`` attribute,
+            which SB3 requires to be the number of slots).
+        config: an :class:`coop_env.EnvConfig`; or give configuration keywords instead.
+        mode: ``"shared"``, ``"centralized"`` or ``"ctde"``.
+        residual: add the baseline's action to the agent's (see module docstring).
+        residual_scale: scale of the learned action in residual mode.
+        seed: seed used at the first ``reset()`` (``None``: fresh entropy).
+        fixed_seed: reseed with ``seed`` at every ``reset()`` (evaluation envs).
+        baseline_policy: a policy with ``reset(env_ids)`` / ``act_batch(obs, state)`` to use as
+            the residual's base instead of the default baseline (for tests).
+    """
+
+    def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "shared",
+                 residual: bool = False, residual_scale: float = 0.5, seed: int | None = None,
+                 fixed_seed: bool = False, baseline_policy: Any = None, **kwargs: Any):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if config is not None and kwargs:
+            raise ValueError("give either config or configuration keywords, not both")
+        if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
+            raise ValueError(f"residual_scale must be a positive number, got {residual_scale!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or seed < 0):
+            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        cfg = config if config is not None else make_config(**kwargs)
+        if cfg.action_mode != "normalized":
+            raise ValueError("the SB3 adapter needs action_mode='normalized' (actions in [-1, 1])")
+        self.cfg = cfg
+        self.mode = mode
+        self.core = CoopPushCore(int(num_envs), config=cfg)
+        self.n_sim_envs = M = int(num_envs)
+        self.n_agents = N = cfg.n_fingers
+        self.agents = [f"finger_{i}" for i in range(N)]
+        self.obs_dim = self.core.obs_dim
+        self.state_dim = self.core.state_dim
+        self.residual = bool(residual)
+        self.residual_scale = float(residual_scale)
+        self.render_mode = None
+        if mode == "centralized":
+            n_slots, odim, adim = M, N * self.obs_dim, 2 * N
+        elif mode == "shared":
+            n_slots, odim, adim = M * N, self.obs_dim, 2
+        else:
+            n_slots, odim, adim = M * N, self.obs_dim + self.state_dim, 2
+        self.slots_per_env = n_slots // M
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(odim,), dtype=np.float32)
+        act_space = spaces.Box(-1.0, 1.0, shape=(adim,), dtype=np.float32)
+        self._slot_attrs: dict[str, list[Any]] = {}
+        self._seed = None if seed is None else int(seed)
+        self.fixed_seed = bool(fixed_seed)
+        self._actions: np.ndarray | None = None
+        self.base_policy = baseline_policy
+        if self.residual and self.base_policy is None:
+            self.base_policy = make_baseline_policy(cfg, M, core=self.core)
+        self._obs = self.core.observations()
+        super().__init__(n_slots, obs_space, act_space)
+
+    # ------------------------------------------------------------------ layout
+    def slot_env(self, slot: int) -> int:
+        """Index of the simulated environment behind ``slot``."""
+        return int(slot) // self.slots_per_env
+
+    def slot_agent(self, slot: int) -> int | None:
+        """Agent index behind ``slot`` (``None`` in centralized mode: all agents)."""
+        return None if self.mode == "centralized" else int(slot) % self.n_agents
+
+    def to_slots(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+        """Core observations (M, N, 18 + N) (and ``state`` (M, 16 + 2N)) -> slot observations."""
+        M = obs.shape[0]
+        if self.mode == "centralized":
+            return np.ascontiguousarray(obs.reshape(M, -1), dtype=np.float32)
+        if self.mode == "shared":
+            return np.ascontiguousarray(obs.reshape(M * self.n_agents, -1), dtype=np.float32)
+        if state is None:
+            raise ValueError("ctde slot observations need the global state")
+        N = self.n_agents
+        out = np.empty((M, N, self.obs_dim + self.state_dim), dtype=np.float32)
+        out[:, :, : self.obs_dim] = obs
+        out[:, :, self.obs_dim:] = state[:, None, :]
+        return out.reshape(M * N, -1)
+
+    def to_core_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Slot actions -> core actions (M, N, 2)."""
+        return np.asarray(actions, dtype=float).reshape(self.n_sim_envs, self.n_agents, 2)
+
+    def _slot_obs(self) -> np.ndarray:
+        state = self.core.state() if self.mode == "ctde" else None
+        return self.to_slots(self._obs, state)
+
+    # ------------------------------------------------------------------ VecEnv API
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed used at the next ``reset()``; returns it once per slot."""
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+        self._seed = int(seed)
+        return [self._seed] * self.num_envs
+
+    def reset(self):
+        seed = self._seed
+        self._obs = self.core.reset(seed=seed)
+        if not self.fixed_seed:
+            self._seed = None
+        if self.base_policy is not None:
+            self.base_policy.reset(None)
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._reset_options()
+        return self._slot_obs()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, *self.action_space.shape):
+            raise ValueError(f"actions must have shape {(self.num_envs, *self.action_space.shape)}, "
+                             f"got {a.shape}")
+        self._actions = a
+
+    def applied_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Core actions (M, N, 2) actually applied for slot ``actions`` (adds the residual base)."""
+        a = self.to_core_actions(actions)
+        if self.residual:
+            base = np.asarray(self.base_policy.act_batch(self._obs, self.core.state()), dtype=float)
+            a = np.clip(base + self.residual_scale * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+        return a
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        a = self.applied_actions(self._actions)
+        self._actions = None
+        obs, reward, terminated, truncated, _info = self.core.step(a)
+        spe = self.slots_per_env
+        done_env = terminated | truncated
+        rewards = np.repeat(reward.astype(np.float32), spe)
+        dones = np.repeat(done_env, spe)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done_env.any():
+            ids = np.flatnonzero(done_env)
+            final = self.to_slots(obs, self.core.state() if self.mode == "ctde" else None)
+            for j in ids:
+                trunc = bool(truncated[j] and not terminated[j])
+                for k in range(j * spe, (j + 1) * spe):
+                    infos[k]["terminal_observation"] = final[k].copy()
+                    infos[k]["TimeLimit.truncated"] = trunc
+            obs = self.core.reset(env_ids=ids)
+            if self.base_policy is not None:
+                self.base_policy.reset(ids)
+        self._obs = obs
+        return self._slot_obs(), rewards, dones, infos
+
+    def close(self) -> None:
+        return None
+
+    def _indices(self, indices: VecEnvIndices) -> list[int]:
+        return list(self._get_indices(indices))
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Per-slot attributes: ``env_index``, ``agent_index``, ``agent`` (name, or ``None`` in
+        centralized mode), values set with :meth:`set_attr`, attributes of this adapter, then of
+        the core (arrays with the environment axis first are indexed by the slot's env)."""
+        idx = self._indices(indices)
+        if attr_name == "env_index":
+            return [self.slot_env(i) for i in idx]
+        if attr_name == "agent_index":
+            return [self.slot_agent(i) for i in idx]
+        if attr_name == "agent":
+            return [None if self.slot_agent(i) is None else self.agents[self.slot_agent(i)]
+                    for i in idx]
+        if attr_name in self._slot_attrs:
+            return [self._slot_attrs[attr_name][i] for i in idx]
+        if attr_name in ("render_mode", "cfg", "mode", "residual", "n_agents", "agents"):
+            return [getattr(self, attr_name)] * len(idx)
+        if hasattr(self.core, attr_name):
+            v = getattr(self.core, attr_name)
+            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == self.n_sim_envs:
+                return [v[self.slot_env(i)] for i in idx]
+            return [v] * len(idx)
+        raise AttributeError(f"CoopPushVecEnv slots have no attribute {attr_name!r}")
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Store a per-slot value (read back by :meth:`get_attr`); the simulation is unchanged."""
+        store = self._slot_attrs.setdefault(attr_name, [None] * self.num_envs)
+        for i in self._indices(indices):
+            store[i] = value
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
+                   **method_kwargs) -> list[Any]:
+        """Call a method of the shared core once and return its result for each selected slot
+        (all slots share one batched simulator); ``render`` is a stub returning ``None``."""
+        idx = self._indices(indices)
+        if method_name == "render":
+            return [None] * len(idx)
+        fn = getattr(self.core, method_name, None)
+        if fn is None or not callable(fn):
+            raise AttributeError(f"the core has no method {method_name!r}")
+        result = fn(*method_args, **method_kwargs)
+        return [result] * len(idx)
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
+                       indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """Render stub: the adapter does not render (use ``coop-push render``)."""
+        return [None] * self.num_envs
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        return None
+
+
+def check_vecenv(venv: VecEnv, n_steps: int = 20) -> None:
+    """SB3-style checks of a ``VecEnv`` (SB3 2.9 checks single Gymnasium envs only).
+
+    Checks: Box spaces of float32 with finite action bounds in [-1, 1]; ``reset()`` and
+    ``step()`` shapes, dtypes and containment in the observation space; rewards finite float
+    array (num_envs,), dones bool (num_envs,), one info dict per env; auto-reset infos carry a
+    ``terminal_observation`` of the right shape and a bool ``TimeLimit.truncated``; no NaN/inf
+    (through SB3's ``VecCheckNan``); ``get_attr('render_mode')`` and ``env_is_wrapped`` answer
+    per env. Raises ``AssertionError`` with the failing check.
+    """
+    from stable_baselines3.common.vec_env import VecCheckNan
+    from stable_baselines3.common.vec_env.util import obs_space_info
+
+    obs_space, act_space = venv.observation_space, venv.action_space
+    assert isinstance(obs_space, spaces.Box), "observation space must be a Box"
+    assert isinstance(act_space, spaces.Box), "action space must be a Box"
+    obs_space_info(obs_space)
+    assert obs_space.dtype == np.float32, "observations should be float32"
+    assert np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high)), \
+        "continuous action bounds must be finite"
+    assert np.all(act_space.low == -1) and np.all(act_space.high == 1), \
+        "SB3 recommends a symmetric normalised action space [-1, 1]"
+    n = venv.num_envs
+    assert len(venv.get_attr("render_mode")) == n
+    assert len(venv.env_is_wrapped(gym.Wrapper)) == n
+    checked = VecCheckNan(venv, raise_exception=True)
+    obs = checked.reset()
+    assert isinstance(obs, np.ndarray) and obs.shape == (n, *obs_space.shape), \
+        f"reset() observation shape {getattr(obs, 'shape', None)} != {(n, *obs_space.shape)}"
+    assert obs.dtype == obs_space.dtype, f"reset() observation dtype {obs.dtype}"
+    rng = np.random.default_rng(0)
+    for _ in range(n_steps):
+        act = rng.uniform(-1, 1, size=(n, *act_space.shape)).astype(np.float32)
+        obs, rew, dones, infos = checked.step(act)
+        assert obs.shape == (n, *obs_space.shape) and obs.dtype == obs_space.dtype
+        assert all(obs_space.contains(o) for o in obs), "observation outside observation space"
+        assert isinstance(rew, np.ndarray) and rew.shape == (n,), f"reward shape {np.shape(rew)}"
+        assert np.all(np.isfinite(rew))
+        assert isinstance(dones, np.ndarray) and dones.shape == (n,) and dones.dtype == bool
+        assert isinstance(infos, (list, tuple)) and len(infos) == n
+        for d, info in zip(dones, infos, strict=True):
+            assert isinstance(info, dict)
+            if d:
+                assert info["terminal_observation"].shape == obs_space.shape
+                assert isinstance(info["TimeLimit.truncated"], bool)
+            else:
+                assert "terminal_observation" not in info
+
