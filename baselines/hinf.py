@@ -369,7 +369,7 @@ def check_sampling(design: HinfDesign, h: float, eta: float = 0.0, margin: float
     raise ValueError(
         f"rho={design.rho:g} is not stable at the control period {h * 1e3:g} ms (control_dt={h}):"
         f" the sampled-data loop has spectral radius {radius:.4g} (gain margin required "
-        f"{margin:g}; DESIGN.md erratum 8){hint}")
+        f"{margin:g}; README 'Paper reproduction', erratum 8){hint}")
 
 
 # ---------------------------------------------------------------------------------- network

@@ -4,6 +4,7 @@ core, with validation (unknown keys and bad values raise ``ValueError`` naming t
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -84,10 +85,27 @@ class EnvConfig:
 def _positive(name: str, x: Any, allow_none: bool = False) -> float | None:
     if x is None and allow_none:
         return None
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+    if _is_bool(x) or not isinstance(x, numbers.Real) or not math.isfinite(x) or x <= 0:
         extra = " or None" if allow_none else ""
         raise ValueError(f"{name} must be a positive finite number{extra}, got {x!r}")
     return float(x)
+
+
+def _is_bool(x: Any) -> bool:
+    return isinstance(x, bool) or type(x).__name__ == "bool_"
+
+
+def _int(name: str, x: Any, lo: int, hi: float = math.inf) -> int:
+    if _is_bool(x) or not isinstance(x, numbers.Integral) or not lo <= x <= hi:
+        rng = f"an int >= {lo}" if hi == math.inf else f"an int in [{lo}, {int(hi)}]"
+        raise ValueError(f"{name} must be {rng}, got {x!r}")
+    return int(x)
+
+
+def _flag(name: str, x: Any) -> bool:
+    if not _is_bool(x):
+        raise ValueError(f"{name} must be True or False, got {x!r}")
+    return bool(x)
 
 
 def _weights(name: str, given: Any, defaults: dict[str, float]) -> dict[str, float]:
@@ -98,7 +116,7 @@ def _weights(name: str, given: Any, defaults: dict[str, float]) -> dict[str, flo
         raise ValueError(f"{name}: unknown keys {sorted(unknown)}; allowed {sorted(defaults)}")
     out = dict(defaults)
     for k, v in given.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        if _is_bool(v) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v < 0:
             raise ValueError(f"{name}[{k!r}] must be a non-negative number, got {v!r}")
         out[k] = float(v)
     return out
@@ -129,12 +147,10 @@ def make_config(**kwargs: Any) -> EnvConfig:
     if physics_dt > control_dt or abs(ratio - round(ratio)) > 1e-6 * ratio:
         raise ValueError(f"control_dt ({control_dt}) must be a whole multiple of physics_dt "
                          f"({physics_dt})")
-    mc = c["max_cycles"]
-    if isinstance(mc, bool) or not isinstance(mc, int) or mc < 1:
-        raise ValueError(f"max_cycles must be a positive int, got {mc!r}")
-    q = c["quadrature"]
-    if isinstance(q, bool) or not isinstance(q, int) or not 1 <= q <= 64:
-        raise ValueError(f"quadrature must be an int in [1, 64] (cells per fan edge), got {q!r}")
+    mc = _int("max_cycles", c["max_cycles"], 1)
+    q = _int("quadrature (cells per fan edge)", c["quadrature"], 1, 64)
+    rfc = _flag("require_force_closure", c["require_force_closure"])
+    rp = _flag("render_pressure", c["render_pressure"])
     b = c["body"]
     if b is None:
         body = paper_triangle()
@@ -149,7 +165,7 @@ def make_config(**kwargs: Any) -> EnvConfig:
         body = make_body(b)
     if not body.mass > 0:
         raise ValueError(f"body mass must be positive, got {body.mass}")
-    grasp = make_grasp(body, c["contacts"], mu_f, bool(c["require_force_closure"]))
+    grasp = make_grasp(body, c["contacts"], mu_f, rfc)
     rw = _weights("reward_weights", c["reward_weights"] or {}, DEFAULT_REWARD_WEIGHTS)
     term = c["termination"]
     if isinstance(term, str):
@@ -165,7 +181,7 @@ def make_config(**kwargs: Any) -> EnvConfig:
     if rm is not None and rm not in RENDER_MODES:
         raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {rm!r}")
     raw = dict(c)
-    raw["f_max"] = f_max
+    raw.update(f_max=f_max, mu_f=mu_f, control_dt=control_dt, physics_dt=physics_dt,
+               max_cycles=mc, quadrature=q, require_force_closure=rfc, render_pressure=rp)
     return EnvConfig(c["task"], c["preset"], f_max, mu_f, control_dt, physics_dt, mc, body, grasp,
-                     rw, term, rm, c["action_mode"], q, bool(c["require_force_closure"]),
-                     bool(c["render_pressure"]), raw)
+                     rw, term, rm, c["action_mode"], q, rfc, rp, raw)

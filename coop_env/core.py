@@ -112,6 +112,7 @@ class CoopPushCore:
         self._stick = np.zeros((B, 6))
         self._newton_cache = np.zeros((B, 14))
         self._last_obs: np.ndarray | None = None  # observations of the last step or reset
+        self._has_reset = False
         # diagnostics of the last step
         self.friction = np.zeros((B, 3))
         self.friction_power = np.zeros(B)
@@ -166,6 +167,7 @@ class CoopPushCore:
         n = len(ids)
         if n == 0:
             return self.observations()
+        self._has_reset = True
         cfg = self.cfg
         # each env draws a fixed block from its own generator; the rest is vectorised
         u = np.empty((n, traj.N_DRAWS + N_UNIFORM))
@@ -256,6 +258,8 @@ class CoopPushCore:
         return a
 
     def _advance(self, a: np.ndarray, normalized: bool):
+        if not self._has_reset:
+            raise ValueError("CoopPushCore.step() called before reset(); call reset() first")
         cfg, B = self.cfg, self.num_envs
         par = B >= PARALLEL_MIN_BATCH
         forces = np.empty((B, self.n_fingers, 2))
@@ -389,3 +393,4 @@ class CoopPushCore:
         for k in self._STATE_ATTRS:
             setattr(self, k, snap[k].copy())
         self._last_obs = None
+        self._has_reset = True

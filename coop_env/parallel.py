@@ -264,9 +264,21 @@ def parallel_env(**config: Any) -> CoopPushParallelEnv:
     return CoopPushParallelEnv(**config)
 
 
+class _CoopPushAEC(parallel_to_aec_wrapper):
+    """``parallel_to_aec`` that checks each action on the acting agent's own ``step`` (the
+    plain wrapper only stores it, so a bad action would surface, and stick, at the cycle's end)."""
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if action is not None and not (self.terminations.get(agent) or self.truncations.get(agent)):
+            action = as_real_array(action, (2,), f"action of agent {agent!r}")
+        super().step(action)
+
+
 def raw_env(**config: Any) -> AECEnv:
-    """The AEC view of :func:`parallel_env` (``parallel_to_aec``, without extra wrappers)."""
-    return parallel_to_aec_wrapper(CoopPushParallelEnv(**config))
+    """The AEC view of :func:`parallel_env` (``parallel_to_aec``, actions checked per step,
+    without extra wrappers)."""
+    return _CoopPushAEC(CoopPushParallelEnv(**config))
 
 
 def env(**config: Any) -> AECEnv:

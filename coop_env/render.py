@@ -276,7 +276,11 @@ class Renderer:
         return None
 
     def _show(self, frame: np.ndarray) -> None:
-        import pygame
+        try:
+            import pygame
+        except ImportError as exc:
+            raise ImportError("render_mode='human' needs pygame: pip install pygame "
+                              "(or coop-push[test]); 'rgb_array' works without it") from exc
 
         if self._screen is None:
             pygame.init()

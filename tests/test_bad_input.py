@@ -123,16 +123,23 @@ def test_step_before_reset_and_after_done() -> None:
     env.step({a: GOOD for a in env.agents})
 
 
-def test_aec_env_bad_action_raises_and_keeps_state() -> None:
+@pytest.mark.parametrize(("bad", "exc"), [
+    (np.array([np.nan, 0.0]), ValueError), (np.zeros(3), ValueError), (np.array(["x", "y"]), TypeError),
+])
+def test_aec_env_bad_action_raises_on_its_own_step_and_env_recovers(bad, exc) -> None:
     aec = coop_env.env(termination=None)
     aec.reset(seed=0)
     core = aec.unwrapped.core
     aec.step(GOOD)
-    aec.step(np.array([np.nan, 0.0]))  # buffered: the AEC view steps the core on the last agent
+    assert aec.agent_selection == "finger_1"
     before = snapshot(core)
-    with pytest.raises(ValueError, match="finger_1"):
-        aec.step(GOOD)
+    with pytest.raises(exc, match="finger_1"):
+        aec.step(bad)
     assert_unchanged(before, core)
+    assert aec.agent_selection == "finger_1"  # the bad action was not taken
+    aec.step(GOOD)  # a good action for the same agent is accepted
+    aec.step(GOOD)  # the last agent's action steps the simulator
+    assert core.steps[0] == 1
 
 
 @pytest.mark.parametrize(("bad", "exc"), [

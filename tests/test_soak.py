@@ -11,28 +11,33 @@ from coop_env.trajectories import TASKS
 
 ENVS = 500
 STEPS = 50  # per preset: 4 presets x 500 envs x 50 steps = 100k env steps
+#: two tasks per preset, so that all six tasks are soaked
+TASK_PAIRS = {p: (TASKS[(2 * i) % len(TASKS)], TASKS[(2 * i + 1) % len(TASKS)])
+              for i, p in enumerate(PRESETS)}
 
 
 @pytest.mark.parametrize("preset", PRESETS)
-def test_random_actions_stay_finite(preset: str) -> None:
-    """Random and extreme (+-1) actions, autoreset on, every task mixed in."""
+@pytest.mark.parametrize("half", [0, 1])
+def test_random_actions_stay_finite(preset: str, half: int) -> None:
+    """Random and extreme (+-1) actions, autoreset on, every task (two per preset)."""
     rng = np.random.default_rng(PRESETS.index(preset))
-    task = TASKS[PRESETS.index(preset) % len(TASKS)]
-    vec = gym.make_vec("CoopPush-v0", num_envs=ENVS, preset=preset, task=task, max_cycles=20)
+    task = TASK_PAIRS[preset][half]
+    vec = gym.make_vec("CoopPush-v0", num_envs=ENVS // 2, preset=preset, task=task,
+                       max_cycles=20)
     obs, _ = vec.reset(seed=123)
     assert np.isfinite(obs).all()
     n_done = 0
     for k in range(STEPS):
         if k % 5 == 4:
-            act = rng.choice([-1.0, 1.0], size=(ENVS, 6)).astype(np.float32)
+            act = rng.choice([-1.0, 1.0], size=(ENVS // 2, 6)).astype(np.float32)
         else:
-            act = rng.uniform(-1, 1, (ENVS, 6)).astype(np.float32)
+            act = rng.uniform(-1, 1, (ENVS // 2, 6)).astype(np.float32)
         obs, rew, term, trunc, info = vec.step(act)
         assert np.isfinite(obs).all(), f"non-finite observation at step {k}"
         assert np.isfinite(rew).all(), f"non-finite reward at step {k}"
         assert np.isfinite(vec.core.state()).all()
         n_done += int((term | trunc).sum())
-    assert n_done > ENVS  # episodes ended and were reset along the way
+    assert n_done > ENVS // 2  # episodes ended and were reset along the way
 
 
 def test_unbounded_force_mode_kilonewton_pushes_stay_finite() -> None:

@@ -243,11 +243,14 @@ def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
     from .policies import read_run_config
     from .ppo import env_config_from_args
 
-    given = any(getattr(args, k, None) is not None for k in ("task", "preset", "f_max",
-                                                            "max_cycles"))
     runs = [p for p in policies if p not in ANALYTIC]
-    if runs and not given:
-        return make_config(**read_run_config(runs[0])["env_config"])
+    if runs:
+        # the run's own configuration, with only the flags given on the command line changed
+        base = dict(read_run_config(runs[0])["env_config"])
+        for k in ("task", "preset", "f_max", "max_cycles"):
+            if getattr(args, k, None) is not None:
+                base[k] = getattr(args, k)
+        return make_config(**base)
     ns = argparse.Namespace(task=args.task or "circle", preset=args.preset or "pressure",
                             f_max=args.f_max if args.f_max is not None else 30.0,
                             max_cycles=args.max_cycles or 500)
@@ -271,10 +274,17 @@ def run(args: argparse.Namespace) -> int:
     if args.csv:
         write_csv(args.csv, rows)
     if args.json:
-        print(json.dumps({"env_config": cfg.to_dict(), "seeds": seeds, "results": results},
-                         indent=2))
+        print(json.dumps({"env_config": cfg.to_dict(), "seeds": seeds, "results": results,
+                          "episodes": rows}, indent=2))
     else:
         print(f"task={cfg.task} preset={cfg.preset} f_max={cfg.f_max} episodes={len(seeds)} "
               f"seed={args.seed}  (IQM [95% bootstrap CI]; success: mean)")
         print(format_table(results, markdown=False))
+        keys = ("rms_pos_err", "rms_theta_err", "mean_max_normal", "peak_normal",
+                "final_pos_err", "final_theta_err", "success", "return")
+        print("\nper episode:")
+        print("  ".join(["policy", "seed"] + list(keys)))
+        for r in rows:
+            print("  ".join([str(r["policy"]), str(r.get("seed", ""))]
+                            + [f"{float(r[k]):.4g}" for k in keys]))
     return 0

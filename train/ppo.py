@@ -397,6 +397,7 @@ def train(env_cfg: EnvConfig, tc: dict[str, Any], out: str | Path, resume: bool 
         model.learn(remaining, callback=CallbackList(cbs), tb_log_name="PPO",
                     reset_num_timesteps=not resume, progress_bar=progress_bar)
         meta["interrupted"] = bool(stop.requested)
+        meta["signal"] = stop.signal
         meta["wall_clock_s"] = wall0 + time.time() - t_start
         save_checkpoint(out, model, venv, meta, spe)
     if verbose:
@@ -408,7 +409,17 @@ def train(env_cfg: EnvConfig, tc: dict[str, Any], out: str | Path, resume: bool 
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        print(f"coop-push train: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.resume:
+        if not (Path(args.resume) / "config.json").exists():
+            raise FileNotFoundError(f"--resume {args.resume}: no config.json of a run there")
         out = Path(args.resume)
         with open(out / "config.json") as f:
             meta = json.load(f)
@@ -430,4 +441,6 @@ def run(args: argparse.Namespace) -> int:
             raise SystemExit(f"{out} already holds a run; use --resume {out} or another --out")
         res = train(cfg, tc, out, progress_bar=not args.no_progress,
                     verbose=0 if args.quiet else 1)
-    return 130 if res.get("interrupted") else 0
+    if res.get("interrupted"):
+        return 128 + int(res.get("signal") or signal.SIGINT)  # 130 SIGINT, 143 SIGTERM
+    return 0
