@@ -160,27 +160,47 @@ def _fit_pressure(c, centre, scale, px, py, areas, vx, vy):
     return c, lam, False
 
 
-@njit(cache=True, parallel=True)
-def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
-    """Batched :func:`random_pressure` fit: for each row, the positive field's coefficients,
-    tilt and normalised cell loads (sum 1); uniform pressure where no positive field exists."""
+@njit(cache=True)
+def _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
+    """Row ``j`` of the batched fit: coefficients, tilt and normalised cell loads (sum 1);
+    uniform pressure where no positive field exists."""
     K = px.shape[0]
+    c, lam, ok = _fit_pressure(coefs[j], centres[j], scale, px, py, areas, vx, vy)
+    if not ok:
+        c[:] = 0.0
+        lam[:] = 0.0
+    tot = 0.0
+    for k in range(K):
+        x, y = px[k] / scale, py[k] / scale
+        g = (np.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
+             * (1.0 + px[k] * lam[0] + py[k] * lam[1]) * areas[k])
+        out_loads[j, k] = g
+        tot += g
+    for k in range(K):
+        out_loads[j, k] /= tot
+    out_coef[j] = c
+    out_lam[j] = lam
+
+
+@njit(cache=True)
+def _fit_pressures_serial(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam,
+                          out_loads):
+    for j in range(coefs.shape[0]):
+        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)
+
+
+@njit(cache=True, parallel=True)
+def _fit_pressures_parallel(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam,
+                            out_loads):
     for j in prange(coefs.shape[0]):
-        c, lam, ok = _fit_pressure(coefs[j], centres[j], scale, px, py, areas, vx, vy)
-        if not ok:
-            c[:] = 0.0
-            lam[:] = 0.0
-        tot = 0.0
-        for k in range(K):
-            x, y = px[k] / scale, py[k] / scale
-            g = (np.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
-                 * (1.0 + px[k] * lam[0] + py[k] * lam[1]) * areas[k])
-            out_loads[j, k] = g
-            tot += g
-        for k in range(K):
-            out_loads[j, k] /= tot
-        out_coef[j] = c
-        out_lam[j] = lam
+        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)
+
+
+def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
+    """Batched :func:`random_pressure` fit (see ``_fit_pressures_impl``); threads only for large
+    batches (starting the thread pool costs ~100 us, more than one fit)."""
+    fn = _fit_pressures_parallel if coefs.shape[0] >= 64 else _fit_pressures_serial
+    fn(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)
 
 
 def friction_wrench(

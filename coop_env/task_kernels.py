@@ -179,11 +179,26 @@ def post_serial(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, 
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def post_subset(ids, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                maxfn, qd, dqd, ddqd):
-    """``post_parallel`` restricted to the envs ``ids`` (used after a partial reset)."""
+def _post_subset_parallel(ids, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
+                          term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
+                          truncated, ep, eth, maxfn, qd, dqd, ddqd):
     for j in prange(ids.shape[0]):
         _post_env(ids[j], q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
                   term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
                   truncated, ep, eth, maxfn, qd, dqd, ddqd)
+
+
+@njit(cache=True, error_model="numpy")
+def _post_subset_serial(ids, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
+                        term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
+                        truncated, ep, eth, maxfn, qd, dqd, ddqd):
+    for j in range(ids.shape[0]):
+        _post_env(ids[j], q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
+                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
+                  truncated, ep, eth, maxfn, qd, dqd, ddqd)
+
+
+def post_subset(ids, *args):
+    """``post_*`` restricted to the envs ``ids`` (after a partial reset); threads only for many
+    ids (starting the thread pool costs more than a few envs)."""
+    (_post_subset_parallel if ids.shape[0] >= 64 else _post_subset_serial)(ids, *args)

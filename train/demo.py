@@ -1,6 +1,6 @@
 """``coop-push demo``: the main job. Baseline and ablations, brief PPO, one report.
 
-With no arguments, on 2 CPU cores in about 10 minutes:
+With no arguments, on 2 CPU cores in about 6 minutes (5.5 min measured):
 
 1. evaluates the paper's planner (``baseline``) and its ablations (``pd-lp``: no neural
    adaptation; ``qp``: minimum-sum-of-squares instead of the minimax LP; ``oracle``: true friction,
