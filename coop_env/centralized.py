@@ -5,16 +5,15 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
-from .parallel import action_box, as_real_array, observation_box
+from .parallel import SingleCoreView, action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushCentralizedEnv"]
 
 
-class CoopPushCentralizedEnv(gym.Env):
+class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
     """
     ## Description
 
@@ -113,6 +112,7 @@ class CoopPushCentralizedEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    _render_hint = "gymnasium.make"
 
     def __init__(self, config: EnvConfig | None = None, **kwargs: Any):
         self.core = CoopPushCore(num_envs=1, config=config if config is not None
@@ -160,23 +160,3 @@ class CoopPushCentralizedEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs.reshape(-1), float(rew[0]), terminated, truncated, out
-
-    def state(self) -> np.ndarray:
-        """Global state (16 + 2N,), world frame (see :meth:`CoopPushCore.state`)."""
-        return self.core.state()[0]
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
-            gym.logger.warn("render() called with render_mode=None; pass render_mode="
-                            "'rgb_array' or 'human' to gymnasium.make")
-            return None
-        if self._renderer is None:
-            from .render import Renderer
-
-            self._renderer = Renderer(self.core, 0, self.render_mode)
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

@@ -74,7 +74,37 @@ def as_real_array(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     return a
 
 
-class CoopPushParallelEnv(ParallelEnv):
+class SingleCoreView:
+    """``state``, ``render`` and ``close`` shared by the single-environment views of a
+    ``CoopPushCore(num_envs=1)`` (needs ``core``, ``render_mode``, ``_renderer``)."""
+
+    _render_hint = "the constructor"
+
+    def state(self) -> np.ndarray:
+        """Global state (16 + 2N,), world frame, see :meth:`CoopPushCore.state`."""
+        return self.core.state()[0]
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws to a pygame window."""
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode="
+                                  f"'rgb_array' or 'human' to {self._render_hint}")
+            return None
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer(self.core, 0, self.render_mode)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     """Cooperative dynamic pushing of a planar rigid body by N fingers (PettingZoo ParallelEnv).
 
     Agents ``finger_0 ... finger_{N-1}`` (default N = 3, the paper's contacts, eq. 39) each choose
@@ -235,28 +265,6 @@ class CoopPushParallelEnv(ParallelEnv):
             self.render()
         return observations, rewards, terms, truncs, infos
 
-    def state(self) -> np.ndarray:
-        """Global state (16 + 2N,), world frame, see :meth:`CoopPushCore.state`."""
-        return self.core.state()[0]
-
-    def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws to a pygame window."""
-        if self.render_mode is None:
-            import gymnasium
-
-            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode="
-                                  "'rgb_array' or 'human' to the constructor")
-            return None
-        if self._renderer is None:
-            from .render import Renderer
-
-            self._renderer = Renderer(self.core, 0, self.render_mode)
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
 
 def parallel_env(**config: Any) -> CoopPushParallelEnv:
