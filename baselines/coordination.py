@@ -96,31 +96,25 @@ class CoordinationResult:
 # input validation
 
 
+def _float_array(x: Any, name: str, shape: str) -> np.ndarray:
+    """``x`` as a float64 array (no copy if it already is one), else ``ValueError``."""
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        return x
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a {shape} array of numbers, got {type(x).__name__}") from exc
+
+
 def _as_batch(G: Any, wrench: Any, mu_f: Any, f_max: Any, torque_len: Any):
     """Validate and broadcast the inputs; returns float64 contiguous arrays
     ``G (B,3,2N), w (B,3), mu (B,), fmax (B,) or None, d (B,3)`` (weights 1, 1, 1/length)."""
-    if type(G) is np.ndarray and G.dtype == np.float64:
-        Ga = G
-    else:
-        try:
-            Ga = np.asarray(G, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"G must be a (B, 3, 2N) array of numbers, got {type(G).__name__}"
-            ) from exc
+    Ga = _float_array(G, "G", "(B, 3, 2N)")
     if Ga.ndim == 2:
         Ga = Ga[None]
     if Ga.ndim != 3 or Ga.shape[1] != 3 or Ga.shape[2] < 2 or Ga.shape[2] % 2:
         raise ValueError(f"G must have shape (B, 3, 2N) with N >= 1 fingers, got {np.shape(G)}")
-    if type(wrench) is np.ndarray and wrench.dtype == np.float64:
-        wa = wrench
-    else:
-        try:
-            wa = np.asarray(wrench, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"wrench must be a (B, 3) array of numbers, got {type(wrench).__name__}"
-            ) from exc
+    wa = _float_array(wrench, "wrench", "(B, 3)")
     if wa.ndim == 1:
         wa = wa[None]
     if wa.ndim != 2 or wa.shape[1] != 3:

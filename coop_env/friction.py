@@ -23,8 +23,7 @@ __all__ = [
     "Quadrature",
     "PressureField",
     "polygon_quadrature",
-    "uniform_pressure",
-    "random_pressure",
+    "fit_pressures",
     "cell_weights",
     "friction_wrench",
     "max_friction_torque",
@@ -82,45 +81,18 @@ class PressureField:
         return np.exp(expo) * (1.0 + r[..., 0] * self.lam[0] + r[..., 1] * self.lam[1])
 
 
-def uniform_pressure(body: Body) -> PressureField:
-    return PressureField(np.zeros(5), np.zeros(2), body.radius)
-
-
 def cell_weights(field: PressureField, quad: Quadrature, total: float) -> np.ndarray:
     """Cell loads ``p_k`` (sum = ``total``, e.g. m g) of ``field`` on ``quad``."""
     p = field.density(quad.points) * quad.areas
     return p * (total / p.sum())
 
 
-def _centre_tilt(g: np.ndarray, quad: Quadrature, centre: np.ndarray) -> np.ndarray:
-    """``lam`` with ``sum g_k (1 + lam.r_k)(r_k - c) = 0`` (centre of pressure at ``c``)."""
-    w = g * quad.areas
-    d = quad.points - centre
-    m1 = w @ d
-    S = (w[:, None] * d).T @ quad.points
-    return -np.linalg.solve(S, m1)
-
-
-def random_pressure(
-    body: Body, quad: Quadrature, rng: np.random.Generator, strength: float = 1.0,
-    centre: np.ndarray | None = None,
-) -> PressureField:
-    """A random smooth positive pressure field whose centre of pressure is at ``centre``
-    (default: the centroid, as for a rigid body resting on the table). ``strength`` scales the
-    log-polynomial coefficients; the field is redrawn weaker (and an unreachable centre moved
-    towards the centroid) until it is positive everywhere; uniform pressure is the last resort."""
-    centre = np.zeros(2) if centre is None else np.asarray(centre, float)
-    c = rng.normal(0.0, strength, size=5) * np.array([1.0, 1.0, 0.7, 0.7, 0.7])
-    c, lam, ok = _fit_pressure(c, centre.astype(float), float(body.radius), quad.points[:, 0].copy(),
-                               quad.points[:, 1].copy(), quad.areas, body.vertices[:, 0].copy(),
-                               body.vertices[:, 1].copy())
-    return PressureField(c, lam, body.radius) if ok else uniform_pressure(body)
-
-
 @njit(cache=True)
 def _fit_pressure(c, centre, scale, px, py, areas, vx, vy):
-    """``random_pressure``'s retry loop, compiled (it dominated the per-episode reset cost):
-    returns the final coefficients, the tilt ``lam`` and whether a positive field was found."""
+    """Fit one random pressure field: tilt the log-polynomial field ``exp(c . phi)`` by
+    ``(1 + lam . r)`` so its centre of pressure is at ``centre``; if it is not positive
+    everywhere, weaken ``c`` (x 0.7) and every 10 attempts move the centre halfway to the
+    centroid. Returns the final coefficients, ``lam`` and whether a positive field was found."""
     c = c.copy()
     centre = centre.copy()
     K = px.shape[0]
@@ -197,7 +169,7 @@ def _fit_pressures_parallel(coefs, centres, scale, px, py, areas, vx, vy, out_co
 
 
 def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
-    """Batched :func:`random_pressure` fit (see ``_fit_pressures_impl``); threads only for large
+    """Batched pressure-field fit (see ``_fit_pressures_impl``); threads only for large
     batches (starting the thread pool costs ~100 us, more than one fit)."""
     fn = _fit_pressures_parallel if coefs.shape[0] >= 64 else _fit_pressures_serial
     fn(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)

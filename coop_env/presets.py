@@ -16,31 +16,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .friction import PressureField, Quadrature, fit_pressures
+from .friction import Quadrature, fit_pressures
 from .geometry import Body
 
 PRESETS = ("none", "paper", "pressure", "hard")
 
-__all__ = ["PRESETS", "FrictionDraw", "FrictionBatch", "draw_friction", "draw_frictions", "N_UNIFORM",
-           "N_NORMAL"]
+__all__ = ["PRESETS", "FrictionBatch", "draw_frictions", "N_UNIFORM", "N_NORMAL"]
 
 
 #: uniforms per episode (columns of ``u`` in :func:`draw_frictions`) and normals (``z``)
 N_UNIFORM = 5
 N_NORMAL = 5
 COEF_SCALE = np.array([1.0, 1.0, 0.7, 0.7, 0.7])
-
-
-@dataclass(frozen=True)
-class FrictionDraw:
-    """One episode's hidden parameters."""
-
-    mu: float
-    field: PressureField
-    force_scale: float = 1.0
-    torque_scale: float = 1.0
-    mu_f_scale: float = 1.0
-    mass_scale: float = 1.0
 
 
 @dataclass
@@ -88,13 +75,3 @@ def draw_frictions(preset: str, body: Body, quad: Quadrature, u: np.ndarray,
                       np.ascontiguousarray(body.vertices[:, 1]), coef, lam, loads)
         out.loads = loads
     return out
-
-
-def draw_friction(preset: str, body: Body, quad: Quadrature, rng: np.random.Generator) -> FrictionDraw:
-    """Draw the support friction for one episode under ``preset`` (one row of
-    :func:`draw_frictions`)."""
-    b = draw_frictions(preset, body, quad, rng.random((1, N_UNIFORM)),
-                       rng.standard_normal((1, N_NORMAL)))
-    return FrictionDraw(float(b.mu[0]), PressureField(b.coef[0], b.lam[0], body.radius),
-                        float(b.force_scale[0]), float(b.torque_scale[0]), float(b.mu_f_scale[0]),
-                        float(b.mass_scale[0]))

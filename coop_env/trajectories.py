@@ -21,8 +21,7 @@ N_DRAWS = 6 + 9 * N_SIN  # uniforms drawn per episode
 
 TASKS = ("paper", "circle", "figure8", "line", "random", "hold")
 
-__all__ = ["TASKS", "N_PARAMS", "N_DRAWS", "sample_trajectory", "sample_trajectories", "evaluate",
-           "start_pose"]
+__all__ = ["TASKS", "N_PARAMS", "N_DRAWS", "sample_trajectories", "evaluate"]
 
 
 def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -44,13 +43,6 @@ def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     dds = np.where(inside, (60 * u - 180 * u**2 + 120 * u**3) / Tsafe**2, 0.0)
     Dl = params[..., D]
     return q + Dl * np.where(has, s, 0.0), dq + Dl * ds, ddq + Dl * dds
-
-
-def sample_trajectory(task: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Parameters (3, N_PARAMS) and the object's start pose (3,) (at rest) for ``task``; one
-    block of ``N_DRAWS`` uniforms from ``rng`` (see :func:`sample_trajectories`)."""
-    p, q0 = sample_trajectories(task, rng.random((1, N_DRAWS)))
-    return p[0], q0[0]
 
 
 def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +110,3 @@ def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarra
     q0 = p[..., C0] + (p[..., AMP:FREQ] * np.sin(p[..., PHASE:])).sum(-1)  # blend is 0 at t=0
     off = np.stack([U(3, -0.02, 0.02), U(4, -0.02, 0.02), U(5, -0.05, 0.05)], axis=1)
     return p, q0 + off
-
-
-def start_pose(params: np.ndarray) -> np.ndarray:
-    return evaluate(params, np.zeros(len(params)))[0]
