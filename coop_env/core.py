@@ -14,9 +14,10 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import GRAVITY, PressureField, polygon_quadrature
-from .physics import PARALLEL_MIN_BATCH, integrate, stick_hull
+from .physics import PARALLEL_MIN_BATCH, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_frictions
-from .task_kernels import forces_parallel, forces_serial, post_parallel, post_serial, post_subset
+from .rng import box_muller, philox_keys, philox_uniforms
+from .task_kernels import post_parallel, post_serial, post_subset, step_parallel, step_serial
 
 POS_SCALE = 0.1  # m
 THETA_SCALE = 0.5  # rad
@@ -28,6 +29,10 @@ CELL_SMOOTHING = 0.3  # l = alpha sqrt(cell area)
 NEWTON_MAX_ITER = 40
 NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocity (1e-10: mm drift in 2 s)
 STATE_BASE = 16
+#: stream layout of one reset: trajectory and friction uniforms, then Box-Muller pairs for the normals
+N_U = traj.N_DRAWS + N_UNIFORM
+N_PAIRS = (N_NORMAL + 1) // 2
+N_BLOCKS = -(-(N_U + 2 * N_PAIRS) // 4)  # Philox blocks of 4 uniforms
 
 __all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE"]
 
@@ -63,8 +68,9 @@ class CoopPushCore:
     (``task``, ``preset``, ``f_max``, ``mu_f``, ``control_dt``, ``physics_dt``, ``max_cycles``,
     ``body``, ``contacts``, ``reward_weights``, ``termination``, ``action_mode``, ...).
 
-    Per-environment generators: env ``i`` reset with seed ``s`` uses
-    ``SeedSequence(s).spawn(B)[i]``, so env 0 of a batch matches a single env with the same seed.
+    Per-environment streams: env ``i`` reset with seed ``s`` draws from
+    ``numpy.random.Philox(SeedSequence(s).spawn(B)[i])`` (``rng.py``; ``N_BLOCKS`` blocks of 4
+    uniforms per episode), so env 0 of a batch matches a single env with the same seed.
     """
 
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, **kwargs: Any):
@@ -81,6 +87,7 @@ class CoopPushCore:
         self._rx = np.ascontiguousarray(self.quad.points[:, 0])
         self._ry = np.ascontiguousarray(self.quad.points[:, 1])
         self._rx32, self._ry32 = self._rx.astype(np.float32), self._ry.astype(np.float32)
+        self._radius = float(np.hypot(self._rx32, self._ry32).max())
         #: cell-extent smoothing length l of v/|v| (physics.py), metres
         self.smoothing_length = float(CELL_SMOOTHING * np.sqrt(self.quad.areas.mean()))
         self._l2 = self.smoothing_length**2
@@ -117,7 +124,9 @@ class CoopPushCore:
         self.friction = np.zeros((B, 3))
         self.friction_power = np.zeros(B)
         self.newton_iters = np.zeros(B, dtype=np.int64)
-        self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(B)]
+        # per-env Philox streams (rng.py): key and block counter
+        self._rng_keys = philox_keys(np.random.SeedSequence().spawn(B))
+        self._rng_ctr = np.zeros(B, dtype=np.uint64)
         self._scale_pos = np.array([POS_SCALE, POS_SCALE])
         self._onehot = np.eye(N)
         self._Lobs = np.concatenate([cfg.grasp.points / POS_SCALE, cfg.grasp.normals], axis=1)
@@ -136,7 +145,8 @@ class CoopPushCore:
         """Reseed every environment's generator from ``seed``."""
         _check_seed(seed)
         ss = np.random.SeedSequence(None if seed is None else int(seed))
-        self._rngs = [np.random.default_rng(s) for s in ss.spawn(self.num_envs)]
+        self._rng_keys = philox_keys(ss.spawn(self.num_envs))
+        self._rng_ctr[:] = 0
 
     def seed_envs(self, seeds: Any, env_ids: Any = None) -> None:
         """Reseed env ``env_ids[j]`` (default all) as a single env reset with ``seeds[j]``:
@@ -145,10 +155,11 @@ class CoopPushCore:
         seeds = list(seeds)
         if len(seeds) != len(ids):
             raise ValueError(f"seeds must have one entry per env ({len(ids)}), got {len(seeds)}")
-        for i, s in zip(ids, seeds):
+        for s in seeds:
             _check_seed(s)
-            self._rngs[i] = np.random.default_rng(np.random.SeedSequence(
-                None if s is None else int(s)).spawn(1)[0])
+        for i, s in zip(ids, seeds):
+            self._rng_keys[i] = philox_keys(np.random.SeedSequence(None if s is None else int(s)).spawn(1))[0]
+            self._rng_ctr[i] = 0
 
     def reset(self, seed: int | None = None, env_ids: Any = None) -> np.ndarray:
         """Reset ``env_ids`` (default all; indices or a boolean mask); ``seed`` reseeds all
@@ -169,16 +180,12 @@ class CoopPushCore:
             return self.observations()
         self._has_reset = True
         cfg = self.cfg
-        # each env draws a fixed block from its own generator; the rest is vectorised
-        u = np.empty((n, traj.N_DRAWS + N_UNIFORM))
-        z = np.empty((n, N_NORMAL))
-        for j, i in enumerate(ids.tolist()):
-            rng = self._rngs[i]
-            u[j] = rng.random(traj.N_DRAWS + N_UNIFORM)
-            z[j] = rng.standard_normal(N_NORMAL)
+        # each env draws a fixed block of its own stream (one compiled call); the rest is vectorised
+        u = philox_uniforms(ids, self._rng_keys, self._rng_ctr, N_BLOCKS)
+        z = box_muller(u[:, N_U:N_U + 2 * N_PAIRS])[:, :N_NORMAL]
         params, q0 = traj.sample_trajectories(cfg.task, u[:, :traj.N_DRAWS])
         sel = slice(ids[0], ids[0] + 1) if n == 1 else ids  # basic indexing is cheaper
-        d = draw_frictions(cfg.preset, cfg.body, self.quad, u[:, traj.N_DRAWS:], z)
+        d = draw_frictions(cfg.preset, cfg.body, self.quad, u[:, traj.N_DRAWS:N_U], z)
         self.params[sel] = params
         self.q[sel] = q0
         self.v[sel] = 0.0
@@ -264,23 +271,18 @@ class CoopPushCore:
         par = B >= PARALLEL_MIN_BATCH
         forces = np.empty((B, self.n_fingers, 2))
         fb = np.empty((B, 3))
-        (forces_parallel if par else forces_serial)(
-            a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb)
-        self.forces = forces
-        integrate(self.q, self.v, fb, self.mass, self.inertia, self._rx32, self._ry32, self._cw32,
-                  self.sF, self.sT, self._stick, self._newton_cache, cfg.physics_dt,
-                  cfg.n_substeps, self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER, NEWTON_TOL,
-                  self.friction, self.friction_power, self.newton_iters)
-        self.t += cfg.control_dt
-        self.steps += 1
         obs = np.empty((B, self.n_fingers, self.obs_dim), dtype=np.float32)
         reward, ep, eth, maxfn = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
         terminated, truncated = np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
-        (post_parallel if par else post_serial)(
-            self.q, self.v, forces, self.params, self.t, self.steps, cfg.max_cycles,
-            self._use_term, self._term[0], self._term[1], self._weights, cfg.force_scale,
-            self._obs_scales, self._Lobs, obs, reward, terminated, truncated, ep, eth, maxfn,
-            self._qd, self._dqd, self._ddqd)
+        (step_parallel if par else step_serial)(
+            a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb, self.q, self.v,
+            self.mass, self.inertia, self._rx32, self._ry32, self._radius, self._cw32, self.sF, self.sT,
+            self._stick, self._newton_cache, cfg.physics_dt, cfg.n_substeps, self._l2, FRICTION_EPS**2,
+            NEWTON_MAX_ITER, NEWTON_TOL, self.friction, self.friction_power, self.newton_iters,
+            cfg.control_dt, self.params, self.t, self.steps, cfg.max_cycles, self._use_term,
+            self._term[0], self._term[1], self._weights, cfg.force_scale, self._obs_scales, self._Lobs,
+            obs, reward, terminated, truncated, ep, eth, maxfn, self._qd, self._dqd, self._ddqd)
+        self.forces = forces
         self.done = terminated | truncated
         self._last_obs = obs
         info = {

@@ -9,6 +9,7 @@ evaluate the same distribution.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,92 +88,103 @@ def cell_weights(field: PressureField, quad: Quadrature, total: float) -> np.nda
     return p * (total / p.sum())
 
 
-@njit(cache=True)
-def _fit_pressure(c, centre, scale, px, py, areas, vx, vy):
-    """Fit one random pressure field: tilt the log-polynomial field ``exp(c . phi)`` by
-    ``(1 + lam . r)`` so its centre of pressure is at ``centre``; if it is not positive
-    everywhere, weaken ``c`` (x 0.7) and every 10 attempts move the centre halfway to the
-    centroid. Returns the final coefficients, ``lam`` and whether a positive field was found."""
-    c = c.copy()
-    centre = centre.copy()
-    K = px.shape[0]
-    lam = np.zeros(2)
-    for attempt in range(40):
-        if attempt > 0 and attempt % 10 == 0:
-            centre *= 0.5  # an offset the polygon cannot carry positively: move it in
-        m0 = 0.0
-        m1 = 0.0
-        s00 = 0.0
-        s01 = 0.0
-        s10 = 0.0
-        s11 = 0.0
-        for k in range(K):
+@njit(cache=True, error_model="numpy", fastmath=True)
+def _log_fields(coefs, scale, px, py, out):
+    """``out[j, k] = c_j . phi(r_k)``, the exponent of field ``j`` at cell ``k``."""
+    for j in range(coefs.shape[0]):
+        c = coefs[j]
+        for k in range(px.shape[0]):
             x, y = px[k] / scale, py[k] / scale
-            g = np.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y)) * areas[k]
-            dx, dy = px[k] - centre[0], py[k] - centre[1]
-            m0 += g * dx
-            m1 += g * dy
-            s00 += g * dx * px[k]
-            s01 += g * dx * py[k]
-            s10 += g * dy * px[k]
-            s11 += g * dy * py[k]
-        det = s00 * s11 - s01 * s10
-        lam[0] = -(s11 * m0 - s01 * m1) / det
-        lam[1] = -(-s10 * m0 + s00 * m1) / det
-        ok = True
-        for k in range(vx.shape[0]):
-            if 1.0 + vx[k] * lam[0] + vy[k] * lam[1] <= 0.05:
-                ok = False
-        for k in range(K):
-            if 1.0 + px[k] * lam[0] + py[k] * lam[1] <= 0.05:
-                ok = False
-        if ok:
-            return c, lam, True
-        c *= 0.7
-    return c, lam, False
+            out[j, k] = x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y)
 
 
-@njit(cache=True)
-def _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
-    """Row ``j`` of the batched fit: coefficients, tilt and normalised cell loads (sum 1);
-    uniform pressure where no positive field exists."""
+@njit(cache=True, error_model="numpy", fastmath=True)
+def _tilt(g, centre, px, py, areas, vx, vy, lam):
+    """Write to ``lam`` the tilt ``(1 + lam . r)`` that puts the centre of pressure of the cell
+    densities ``g`` at ``centre``; returns whether the tilted field is positive (> 0.05) at the
+    vertices and cells."""
+    m0 = m1 = s00 = s01 = s10 = s11 = 0.0
+    for k in range(px.shape[0]):
+        w = g[k] * areas[k]
+        dx, dy = px[k] - centre[0], py[k] - centre[1]
+        m0 += w * dx
+        m1 += w * dy
+        s00 += w * dx * px[k]
+        s01 += w * dx * py[k]
+        s10 += w * dy * px[k]
+        s11 += w * dy * py[k]
+    det = s00 * s11 - s01 * s10
+    lam[0] = -(s11 * m0 - s01 * m1) / det
+    lam[1] = -(-s10 * m0 + s00 * m1) / det
+    lo = np.inf
+    for k in range(vx.shape[0]):
+        lo = min(lo, 1.0 + vx[k] * lam[0] + vy[k] * lam[1])
+    for k in range(px.shape[0]):
+        lo = min(lo, 1.0 + px[k] * lam[0] + py[k] * lam[1])
+    return lo > 0.05
+
+
+@njit(cache=True, error_model="numpy")
+def _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads):
+    """Fit random field ``j``: tilt ``exp(c . phi)`` (its values ``g[j]`` given) by ``(1 + lam . r)``
+    so its centre of pressure is at ``centres[j]``; if that is not positive everywhere, weaken
+    ``c`` (x 0.7, re-evaluating ``g[j]``) and every 10 attempts move the centre halfway to the
+    centroid; uniform pressure if 40 attempts fail. Writes the coefficients, ``lam`` and the
+    normalised cell loads (sum 1)."""
     K = px.shape[0]
-    c, lam, ok = _fit_pressure(coefs[j], centres[j], scale, px, py, areas, vx, vy)
+    c = coefs[j].copy()
+    centre = centres[j].copy()
+    gj = g[j]
+    lam = np.zeros(2)
+    ok = False
+    for attempt in range(40):
+        if attempt > 0:
+            c *= 0.7
+            if attempt % 10 == 0:
+                centre *= 0.5  # an offset the polygon cannot carry positively: move it in
+            for k in range(K):
+                x, y = px[k] / scale, py[k] / scale
+                gj[k] = math.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
+        if _tilt(gj, centre, px, py, areas, vx, vy, lam):
+            ok = True
+            break
     if not ok:
         c[:] = 0.0
         lam[:] = 0.0
+        gj[:] = 1.0
     tot = 0.0
     for k in range(K):
-        x, y = px[k] / scale, py[k] / scale
-        g = (np.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
-             * (1.0 + px[k] * lam[0] + py[k] * lam[1]) * areas[k])
-        out_loads[j, k] = g
-        tot += g
+        w = gj[k] * areas[k] * (1.0 + px[k] * lam[0] + py[k] * lam[1])
+        out_loads[j, k] = w
+        tot += w
     for k in range(K):
         out_loads[j, k] /= tot
     out_coef[j] = c
     out_lam[j] = lam
 
 
-@njit(cache=True)
-def _fit_pressures_serial(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam,
-                          out_loads):
+@njit(cache=True, error_model="numpy")
+def _fit_pressures_serial(coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads):
     for j in range(coefs.shape[0]):
-        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)
+        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads)
 
 
-@njit(cache=True, parallel=True)
-def _fit_pressures_parallel(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam,
-                            out_loads):
+@njit(cache=True, error_model="numpy", parallel=True)
+def _fit_pressures_parallel(coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads):
     for j in prange(coefs.shape[0]):
-        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)
+        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads)
 
 
-def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
-    """Batched pressure-field fit (see ``_fit_pressures_impl``); threads only for large
-    batches (starting the thread pool costs ~100 us, more than one fit)."""
-    fn = _fit_pressures_parallel if coefs.shape[0] >= 64 else _fit_pressures_serial
-    fn(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads)
+def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads) -> None:
+    """Batched pressure-field fit (``_fit_one``) of the coefficients ``coefs`` (n, 5) and centres
+    (n, 2) on the cells ``px, py, areas`` of a polygon with vertices ``vx, vy``. The first
+    attempt's exponentials are one vectorised ``np.exp`` (SIMD; numba's is scalar); threads only
+    for large batches (starting the thread pool costs ~0.1 ms, more than a few hundred fits)."""
+    g = np.empty((coefs.shape[0], px.shape[0]))
+    _log_fields(coefs, float(scale), px, py, g)
+    np.exp(g, out=g)
+    fn = _fit_pressures_parallel if coefs.shape[0] >= 512 else _fit_pressures_serial
+    fn(coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads)
 
 
 def friction_wrench(

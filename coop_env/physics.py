@@ -34,13 +34,17 @@ import os
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    # OpenMP's spinning workers lose 2-3x on a loaded 2-core machine; measured in docs/performance.md
-    numba.config.THREADING_LAYER = "workqueue"
+if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    # TBB (a dependency where wheels exist), else numba's workqueue; not OpenMP: numba would share
+    # torch's libgomp and its spinning workers slow torch 4x on 2 cores (docs/performance.md)
+    numba.config.THREADING_LAYER_PRIORITY = ["tbb", "workqueue", "omp"]
 
-__all__ = ["integrate"]
+__all__ = ["PARALLEL_MIN_BATCH", "stick_hull"]
+
+#: relative rounding error of a float32 cell sum (192 terms; ~K^0.5 x 6e-8, with margin)
+F32_SUM_REL = 2e-6
 
 
 @njit(cache=True, error_model="numpy", fastmath=False, inline="always")
@@ -130,14 +134,16 @@ def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2,
     f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _objective(x0, x1, x2, sx, sy, sw, mx, mw, h,
                                                              dterms)
     it = 0
+    prev = -1.0  # decrement of the full Newton step that reached x (-1: none, or damped)
     while it < max_iter:
         d0, d1, d2 = _solve3(H00, H01, H02, H11, H12, H22, g0, g1, g2)
         dec = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement squared
         if dec <= tol:
             break
-        if it > 0 and dec <= accept_tol:
+        if it > 0 and (dec <= accept_tol or (prev > 0.0 and dec * dec * dec <= tol * prev * prev)):
             # inside the quadratic region: the last Newton step is taken without a further cell
-            # pass (its error is O(step^2)); the cache keeps the evaluated point
+            # pass; its error is O(step^2), and with quadratic convergence observed over the last
+            # full step (|e+| ~ |e|^2 / |e-|) the predicted decrement after it is below tol
             return x0 + d0, x1 + d1, x2 + d2, x0, x1, x2, dterms, it
         t = 1.0
         while True:
@@ -147,9 +153,13 @@ def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2,
             ydt = _dissipation_terms(y0, y1, y2, rx, ry, c, l2, eps2)
             r = _objective(y0, y1, y2, sx, sy, sw, mx, mw, h, ydt)
             it += 1
-            if r[0] <= f - 0.25 * t * dec or t < 1e-9 or it >= max_iter:
+            # Armijo with the float32 rounding of the two dissipation sums allowed (else the
+            # noise of f stalls the search near the solution, where the gradient is still exact)
+            noise = F32_SUM_REL * h * (abs(dterms[0]) + abs(ydt[0]))
+            if r[0] <= f - 0.25 * t * dec + noise or t < 1e-9 or it >= max_iter:
                 break
             t *= 0.5
+        prev = dec if t == 1.0 else -1.0
         x0, x1, x2, dterms = y0, y1, y2, ydt
         f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = r
     return x0, x1, x2, x0, x1, x2, dterms, it
@@ -172,15 +182,17 @@ def _sticks(fx, fy, tz, st):
     return dx * dx + dy * dy <= flim * flim * (1.0 - 1e-9)
 
 
-@njit(cache=True, error_model="numpy", fastmath=False)
-def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2,
-                   eps2, max_iter, tol, fric, power, iters):
+@njit(cache=True, error_model="numpy")
+def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub,
+                   l2, eps2, max_iter, tol, fric, power, iters):
+    """Advance env ``b``'s pose ``q[b]`` and world velocity ``v[b]`` in place over ``n_sub``
+    physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3); ``radius`` is the
+    largest cell distance ``max |r_k|`` (speed scale of the stick test). Writes the last
+    step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
+    substeps ``power`` (B,), and the number of passes over the cells ``iters`` (B,). ``stick``
+    (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``); ``cache``
+    (B, 14) Newton's warm start (flag, twist, cell-pass terms), zeroed when an env is reset."""
     m = mass[b]
-    radius = 0.0
-    for k in range(rx.shape[0]):
-        rr = math.sqrt(rx[k] * rx[k] + ry[k] * ry[k])
-        if rr > radius:
-            radius = rr
     stick_speed = 20.0 * math.sqrt(eps2)
     rest_speed = 2.0 * math.sqrt(eps2)
     accept_tol = 1e4 * tol
@@ -270,36 +282,7 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache,
             cache[b, 4 + j] = cdt[j]
 
 
-@njit(cache=True, error_model="numpy")
-def _integrate_serial(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
-                      max_iter, tol, fric, power, iters):
-    for b in range(q.shape[0]):
-        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
-                       max_iter, tol, fric, power, iters)
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def _integrate_parallel(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
-                        max_iter, tol, fric, power, iters):
-    for b in prange(q.shape[0]):
-        _integrate_env(b, q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
-                       max_iter, tol, fric, power, iters)
-
-
 PARALLEL_MIN_BATCH = 64
-
-
-def integrate(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2,
-              max_iter, tol, fric, power, iters) -> None:
-    """Advance poses ``q`` (B, 3) and world velocities ``v`` (B, 3) in place over ``n_sub``
-    physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3). Writes the last
-    step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
-    substeps ``power`` (B,), and the number of passes over the cells ``iters`` (B,). ``stick``
-    (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``); ``cache``
-    (B, 14) Newton's warm start (flag, twist, cell-pass terms), zeroed when an env is reset."""
-    fn = _integrate_parallel if q.shape[0] >= PARALLEL_MIN_BATCH else _integrate_serial
-    fn(q, v, fb, mass, inertia, rx, ry, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol,
-       fric, power, iters)
 
 
 def stick_hull(rx: np.ndarray, ry: np.ndarray, cw: np.ndarray, sF: np.ndarray,
@@ -307,25 +290,25 @@ def stick_hull(rx: np.ndarray, ry: np.ndarray, cw: np.ndarray, sF: np.ndarray,
     """Per-env ``(F_lim, c_x, c_y, P_x, P_y, P_t)`` of the scaled limit set ``S LS`` used by the
     at-rest test: ``F_lim = sum c_k``, ``c`` the centre of pressure, ``P`` the friction wrench
     magnitude of pure rotation about the centroid (``sum c_k (-z x r_k / |r_k|, |r_k|)``)."""
+    r = np.hypot(rx, ry)
+    inv_r = np.divide(1.0, r, out=np.zeros_like(r), where=r > 0.0)
     out = np.empty((cw.shape[0], 6))
-    _stick_hull(rx, ry, np.ascontiguousarray(cw), sF, sT, out)
+    _stick_hull(rx, ry, r, inv_r, np.ascontiguousarray(cw), sF, sT, out)
     return out
 
 
-@njit(cache=True, error_model="numpy")
-def _stick_hull(rx, ry, cw, sF, sT, out):
+@njit(cache=True, error_model="numpy", fastmath=True)
+def _stick_hull(rx, ry, r, inv_r, cw, sF, sT, out):
     for b in range(cw.shape[0]):
         flim = cx = cy = px = py = pt = 0.0
         for k in range(rx.shape[0]):
-            r = math.sqrt(rx[k] * rx[k] + ry[k] * ry[k])
             c = cw[b, k]
             flim += c
             cx += c * rx[k]
             cy += c * ry[k]
-            pt += c * r
-            if r > 0.0:
-                px -= c * ry[k] / r
-                py += c * rx[k] / r
+            pt += c * r[k]
+            px -= c * ry[k] * inv_r[k]
+            py += c * rx[k] * inv_r[k]
         ratio = sT[b] / sF[b]
         out[b, 0] = sF[b] * flim
         out[b, 1] = cx / flim * ratio

@@ -1,5 +1,6 @@
 """Compiled per-step task arithmetic: action mapping, reference evaluation, errors, reward,
-termination and observations, fused into two numba calls per control step.
+termination and observations, fused with the physics (``physics.py``) into one numba call per
+control step (each threaded call costs ~0.1 ms to start on this machine, more than the task work).
 
 Written with numba because at B = 1 the ~40 small numpy operations of the same arithmetic cost
 about 100 us per step, several times the physics; ``trajectories.evaluate`` and
@@ -12,6 +13,7 @@ import math
 
 from numba import njit, prange
 
+from .physics import _integrate_env
 from .trajectories import AMP, C0, C1, FREQ, N_SIN, PHASE, T_BLEND, D
 
 PI = math.pi
@@ -51,7 +53,7 @@ def _reference_env(params, t, b, qd, dqd, ddqd):
         ddqd[b, ax] = ddq
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
     N = actions.shape[1]
     fb[b, 0] = 0.0
@@ -75,19 +77,7 @@ def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
             fb[b, r] += W[r, 2 * i] * fn + W[r, 2 * i + 1] * ft
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def forces_parallel(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
-    for b in prange(actions.shape[0]):
-        _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
-
-
-@njit(cache=True, error_model="numpy")
-def forces_serial(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
-    for b in range(actions.shape[0]):
-        _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
-
-
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
               weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
               maxfn, qd, dqd, ddqd):
@@ -201,4 +191,48 @@ def _post_subset_serial(ids, q, v, forces, params, t, steps, max_cycles, use_ter
 def post_subset(ids, *args):
     """``post_*`` restricted to the envs ``ids`` (after a partial reset); threads only for many
     ids (starting the thread pool costs more than a few envs)."""
-    (_post_subset_parallel if ids.shape[0] >= 64 else _post_subset_serial)(ids, *args)
+    (_post_subset_parallel if ids.shape[0] >= 1024 else _post_subset_serial)(ids, *args)
+
+
+@njit(cache=True, error_model="numpy")
+def _step_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia, rx, ry,
+              radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric, power, iters,
+              control_dt, params, t, steps, max_cycles, use_term, term_pos, term_theta, weights,
+              force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth, maxfn, qd, dqd,
+              ddqd):
+    _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
+    _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2,
+                   eps2, max_iter, tol, fric, power, iters)
+    t[b] += control_dt
+    steps[b] += 1
+    _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta, weights,
+              force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth, maxfn, qd, dqd, ddqd)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def step_parallel(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia, rx,
+                  ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric, power,
+                  iters, control_dt, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                  maxfn, qd, dqd, ddqd):
+    """One control step of every env: forces (eq. 4), physics, time, reference, reward, obs."""
+    for b in prange(q.shape[0]):
+        _step_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia,
+                  rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric,
+                  power, iters, control_dt, params, t, steps, max_cycles, use_term, term_pos,
+                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated, truncated,
+                  ep, eth, maxfn, qd, dqd, ddqd)
+
+
+@njit(cache=True, error_model="numpy")
+def step_serial(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia, rx,
+                ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric, power,
+                iters, control_dt, params, t, steps, max_cycles, use_term, term_pos, term_theta,
+                weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
+                maxfn, qd, dqd, ddqd):
+    for b in range(q.shape[0]):
+        _step_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia,
+                  rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric,
+                  power, iters, control_dt, params, t, steps, max_cycles, use_term, term_pos,
+                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated, truncated,
+                  ep, eth, maxfn, qd, dqd, ddqd)

@@ -13,7 +13,7 @@ GOOD = np.array([0.1, -0.2], np.float32)
 
 def snapshot(core) -> dict:
     snap = core.get_snapshot()
-    snap["_rng"] = [r.bit_generator.state for r in core._rngs]
+    snap["_rng_keys"], snap["_rng_ctr"] = core._rng_keys.copy(), core._rng_ctr.copy()
     snap["_state"] = core.state()
     return snap
 
@@ -21,10 +21,7 @@ def snapshot(core) -> dict:
 def assert_unchanged(before: dict, core) -> None:
     after = snapshot(core)
     for k, v in before.items():
-        if k == "_rng":
-            assert v == after[k]
-        else:
-            np.testing.assert_array_equal(v, after[k], err_msg=k)
+        np.testing.assert_array_equal(v, after[k], err_msg=k)
 
 
 def fresh(**cfg):

@@ -190,4 +190,4 @@ def test_profile_report_names_the_hot_paths():
     rep = bench.profile_report(batch=64, steps=1, top=5)
     for text in ("parallel_env.step", "core.step B=64", "core.reset of 4 of 64 envs", "tottime"):
         assert text in rep
-    assert "physics.py" in rep  # the numba kernel shows up in the step profiles
+    assert "task_kernels.py" in rep  # the fused numba step kernel shows up in the step profiles

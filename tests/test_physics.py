@@ -149,3 +149,48 @@ def test_f_default_step_matches_ten_times_smaller_step(preset, seed):
     coarse, fine = _smooth_episode(h, preset, seed), _smooth_episode(h / 10, preset, seed)
     assert np.hypot(*(coarse[:2] - fine[:2])) < 1e-3
     assert abs(coarse[2] - fine[2]) < 0.01
+
+
+@pytest.mark.parametrize("preset", ["pressure", "hard"])
+def test_cell_loads_are_the_fitted_field_on_the_quadrature(preset):
+    core = CoopPushCore(300, preset=preset)
+    core.reset(seed=5)
+    for i in range(0, 300, 37):
+        ref = core.mu[i] * cell_weights(core.fields[i], core.quad, core.mass[i] * GRAVITY)
+        np.testing.assert_allclose(core.cw[i], ref, rtol=1e-9)
+
+
+def test_pressure_fit_weakens_fields_it_cannot_tilt_positively():
+    from coop_env.friction import PressureField, fit_pressures
+
+    core = CoopPushCore(1, preset="hard")
+    q, v = core.quad, core.body.vertices
+    coefs = np.array([[0.0, 0.0, 0.0, 0.0, 0.0], [6.0, -6.0, 5.0, 4.0, 5.0]])
+    centres = np.array([[0.0, 0.0], [0.9 * core.body.radius, 0.0]])  # second: too far out at first
+    coef, lam, loads = np.zeros((2, 5)), np.zeros((2, 2)), np.zeros((2, q.n_cells))
+    fit_pressures(coefs, centres, core.body.radius, q.points[:, 0].copy(), q.points[:, 1].copy(), q.areas,
+                  v[:, 0].copy(), v[:, 1].copy(), coef, lam, loads)
+    np.testing.assert_allclose(loads.sum(1), 1.0)
+    assert (loads > 0).all()
+    np.testing.assert_allclose(loads[0], q.areas / q.areas.sum())
+    assert 0 < np.abs(coef[1]).max() < 6.0  # weakened, not dropped
+    np.testing.assert_allclose(loads[1], cell_weights(PressureField(coef[1], lam[1], core.body.radius), q, 1.0),
+                               rtol=1e-9)
+
+
+def test_newton_solve_does_not_stall_under_random_pushes():
+    """Fast spin makes the float32 objective noisy near the solution; the line search allows for
+    that rounding, so Newton keeps its ~1 cell pass per substep instead of backtracking to the
+    iteration cap."""
+    core = CoopPushCore(256)
+    core.reset(seed=0)
+    rng = np.random.default_rng(0)
+    passes = []
+    for _ in range(60):
+        core.step(rng.uniform(-1, 1, (256, 3, 2)))
+        passes.append(core.newton_iters.copy())
+        if core.done.any():
+            core.reset(env_ids=core.done)
+    passes = np.concatenate(passes)
+    assert np.mean(np.abs(core.v[:, 2])) > 1.0  # the regime the test is about: spinning objects
+    assert passes.mean() < 2.0 * core.cfg.n_substeps and np.percentile(passes, 99) < 4 * core.cfg.n_substeps
