@@ -13,11 +13,19 @@ import numpy as np
 
 from . import trajectories as traj
 from .config import EnvConfig, make_config
-from .friction import GRAVITY, PressureField, polygon_quadrature
-from .physics import PARALLEL_MIN_BATCH, stick_hull
-from .presets import N_NORMAL, N_UNIFORM, draw_frictions
-from .rng import box_muller, philox_keys, philox_uniforms
-from .task_kernels import post_parallel, post_serial, post_subset, step_parallel, step_serial
+from .friction import PressureField, polygon_quadrature
+from .physics import PARALLEL_MIN_BATCH
+from .presets import PRESETS
+from .rng import philox_keys
+from .task_kernels import (
+    post_parallel,
+    post_serial,
+    post_subset,
+    reset_parallel,
+    reset_serial,
+    step_parallel,
+    step_serial,
+)
 
 POS_SCALE = 0.1  # m
 THETA_SCALE = 0.5  # rad
@@ -29,10 +37,6 @@ CELL_SMOOTHING = 0.3  # l = alpha sqrt(cell area)
 NEWTON_MAX_ITER = 40
 NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocity (1e-10: mm drift in 2 s)
 STATE_BASE = 16
-#: stream layout of one reset: trajectory and friction uniforms, then Box-Muller pairs for the normals
-N_U = traj.N_DRAWS + N_UNIFORM
-N_PAIRS = (N_NORMAL + 1) // 2
-N_BLOCKS = -(-(N_U + 2 * N_PAIRS) // 4)  # Philox blocks of 4 uniforms
 
 __all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE"]
 
@@ -88,6 +92,11 @@ class CoopPushCore:
         self._ry = np.ascontiguousarray(self.quad.points[:, 1])
         self._rx32, self._ry32 = self._rx.astype(np.float32), self._ry.astype(np.float32)
         self._radius = float(np.hypot(self._rx32, self._ry32).max())
+        self._r = np.hypot(self._rx, self._ry)
+        self._inv_r = np.divide(1.0, self._r, out=np.zeros_like(self._r), where=self._r > 0.0)
+        self._vx = np.ascontiguousarray(cfg.body.vertices[:, 0], dtype=float)
+        self._vy = np.ascontiguousarray(cfg.body.vertices[:, 1], dtype=float)
+        self._task, self._preset = traj.TASKS.index(cfg.task), PRESETS.index(cfg.preset)
         #: cell-extent smoothing length l of v/|v| (physics.py), metres
         self.smoothing_length = float(CELL_SMOOTHING * np.sqrt(self.quad.areas.mean()))
         self._l2 = self.smoothing_length**2
@@ -180,38 +189,22 @@ class CoopPushCore:
             return self.observations()
         self._has_reset = True
         cfg = self.cfg
-        # each env draws a fixed block of its own stream (one compiled call); the rest is vectorised
-        u = philox_uniforms(ids, self._rng_keys, self._rng_ctr, N_BLOCKS)
-        z = box_muller(u[:, N_U:N_U + 2 * N_PAIRS])[:, :N_NORMAL]
-        params, q0 = traj.sample_trajectories(cfg.task, u[:, :traj.N_DRAWS])
-        sel = slice(ids[0], ids[0] + 1) if n == 1 else ids  # basic indexing is cheaper
-        d = draw_frictions(cfg.preset, cfg.body, self.quad, u[:, traj.N_DRAWS:N_U], z)
-        self.params[sel] = params
-        self.q[sel] = q0
-        self.v[sel] = 0.0
-        self.t[sel] = 0.0
-        self.steps[sel] = 0
-        self.forces[sel] = 0.0
-        self.done[sel] = False
-        m = cfg.body.mass * d.mass_scale
-        self.mass[sel] = m
-        self.inertia[sel] = cfg.body.inertia * d.mass_scale
-        self.mu[sel] = d.mu
-        cw = (d.mu * m * GRAVITY)[:, None] * d.loads
-        if not (np.all(cw >= 0) and np.isfinite(cw).all()):
-            raise RuntimeError(f"pressure draw of envs {ids.tolist()} is not non-negative")
-        self.cw[sel] = cw
-        self._cw32[sel] = cw
-        self.sF[sel], self.sT[sel] = d.force_scale, d.torque_scale
-        self.mu_f_true[sel] = cfg.mu_f * d.mu_f_scale
-        self._coef[sel], self._lam[sel] = d.coef, d.lam
-        self._newton_cache[sel] = 0.0
-        self._stick[sel] = stick_hull(self._rx, self._ry, cw, self.sF[sel], self.sT[sel])
+        ids = ids.astype(np.int64)
+        bad = np.zeros(self.num_envs, dtype=np.bool_)
+        (reset_parallel if n >= PARALLEL_MIN_BATCH else reset_serial)(
+            ids, self._rng_keys, self._rng_ctr, self._task, self._preset, float(cfg.body.radius),
+            self._rx, self._ry, self._r, self._inv_r, self.quad.areas, self._vx, self._vy,
+            float(cfg.body.mass), float(cfg.body.inertia), float(cfg.mu_f), self.q, self.v, self.t,
+            self.steps, self.params, self.forces, self.done, self.mass, self.inertia, self.mu, self.cw,
+            self._cw32, self.sF, self.sT, self.mu_f_true, self._coef, self._lam, self._newton_cache,
+            self._stick, bad)
+        if bad.any():
+            raise RuntimeError(f"pressure draw of envs {np.flatnonzero(bad).tolist()} is not non-negative")
         if self._last_obs is not None and n < self.num_envs // 4:
             # partial reset: the other rows are those the last step returned
             obs = self._last_obs.copy()
             d1, b1 = np.empty(self.num_envs), np.empty(self.num_envs, dtype=np.bool_)
-            post_subset(ids.astype(np.int64), self.q, self.v, self.forces, self.params, self.t,
+            post_subset(ids, self.q, self.v, self.forces, self.params, self.t,
                         self.steps, cfg.max_cycles, self._use_term, self._term[0], self._term[1],
                         self._weights, cfg.force_scale, self._obs_scales, self._Lobs, obs, d1, b1,
                         b1, d1, d1, d1, self._qd, self._dqd, self._ddqd)

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .geometry import Body, cross2
 
@@ -24,7 +24,7 @@ __all__ = [
     "Quadrature",
     "PressureField",
     "polygon_quadrature",
-    "fit_pressures",
+    "fit_pressure",
     "cell_weights",
     "friction_wrench",
     "max_friction_torque",
@@ -89,16 +89,6 @@ def cell_weights(field: PressureField, quad: Quadrature, total: float) -> np.nda
 
 
 @njit(cache=True, error_model="numpy", fastmath=True)
-def _log_fields(coefs, scale, px, py, out):
-    """``out[j, k] = c_j . phi(r_k)``, the exponent of field ``j`` at cell ``k``."""
-    for j in range(coefs.shape[0]):
-        c = coefs[j]
-        for k in range(px.shape[0]):
-            x, y = px[k] / scale, py[k] / scale
-            out[j, k] = x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y)
-
-
-@njit(cache=True, error_model="numpy", fastmath=True)
 def _tilt(g, centre, px, py, areas, vx, vy, lam):
     """Write to ``lam`` the tilt ``(1 + lam . r)`` that puts the centre of pressure of the cell
     densities ``g`` at ``centre``; returns whether the tilted field is positive (> 0.05) at the
@@ -125,66 +115,42 @@ def _tilt(g, centre, px, py, areas, vx, vy, lam):
 
 
 @njit(cache=True, error_model="numpy")
-def _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads):
-    """Fit random field ``j``: tilt ``exp(c . phi)`` (its values ``g[j]`` given) by ``(1 + lam . r)``
-    so its centre of pressure is at ``centres[j]``; if that is not positive everywhere, weaken
-    ``c`` (x 0.7, re-evaluating ``g[j]``) and every 10 attempts move the centre halfway to the
-    centroid; uniform pressure if 40 attempts fail. Writes the coefficients, ``lam`` and the
-    normalised cell loads (sum 1)."""
+def fit_pressure(coef, centre, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
+    """Fit one random field: tilt ``exp(c . phi)`` (``c = coef``) by ``(1 + lam . r)`` so its
+    centre of pressure is at ``centre``; if that is not positive everywhere, weaken ``c`` (x 0.7)
+    and every 10 attempts move the centre halfway to the centroid; uniform pressure if 40 attempts
+    fail. Writes the final coefficients, ``lam`` and the normalised cell loads (sum 1) on the cells
+    ``px, py, areas`` of the polygon with vertices ``vx, vy``; ``scale`` is the polygon's radius."""
     K = px.shape[0]
-    c = coefs[j].copy()
-    centre = centres[j].copy()
-    gj = g[j]
+    c = coef.copy()
+    cen = centre.copy()
+    g = np.empty(K)
     lam = np.zeros(2)
     ok = False
     for attempt in range(40):
         if attempt > 0:
             c *= 0.7
             if attempt % 10 == 0:
-                centre *= 0.5  # an offset the polygon cannot carry positively: move it in
-            for k in range(K):
-                x, y = px[k] / scale, py[k] / scale
-                gj[k] = math.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
-        if _tilt(gj, centre, px, py, areas, vx, vy, lam):
+                cen *= 0.5  # an offset the polygon cannot carry positively: move it in
+        for k in range(K):
+            x, y = px[k] / scale, py[k] / scale
+            g[k] = math.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
+        if _tilt(g, cen, px, py, areas, vx, vy, lam):
             ok = True
             break
     if not ok:
         c[:] = 0.0
         lam[:] = 0.0
-        gj[:] = 1.0
+        g[:] = 1.0
     tot = 0.0
     for k in range(K):
-        w = gj[k] * areas[k] * (1.0 + px[k] * lam[0] + py[k] * lam[1])
-        out_loads[j, k] = w
+        w = g[k] * areas[k] * (1.0 + px[k] * lam[0] + py[k] * lam[1])
+        out_loads[k] = w
         tot += w
     for k in range(K):
-        out_loads[j, k] /= tot
-    out_coef[j] = c
-    out_lam[j] = lam
-
-
-@njit(cache=True, error_model="numpy")
-def _fit_pressures_serial(coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads):
-    for j in range(coefs.shape[0]):
-        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads)
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def _fit_pressures_parallel(coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads):
-    for j in prange(coefs.shape[0]):
-        _fit_one(j, coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads)
-
-
-def fit_pressures(coefs, centres, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads) -> None:
-    """Batched pressure-field fit (``_fit_one``) of the coefficients ``coefs`` (n, 5) and centres
-    (n, 2) on the cells ``px, py, areas`` of a polygon with vertices ``vx, vy``. The first
-    attempt's exponentials are one vectorised ``np.exp`` (SIMD; numba's is scalar); threads only
-    for large batches (starting the thread pool costs ~0.1 ms, more than a few hundred fits)."""
-    g = np.empty((coefs.shape[0], px.shape[0]))
-    _log_fields(coefs, float(scale), px, py, g)
-    np.exp(g, out=g)
-    fn = _fit_pressures_parallel if coefs.shape[0] >= 512 else _fit_pressures_serial
-    fn(coefs, centres, scale, px, py, areas, vx, vy, g, out_coef, out_lam, out_loads)
+        out_loads[k] /= tot
+    out_coef[:] = c
+    out_lam[:] = lam
 
 
 def friction_wrench(

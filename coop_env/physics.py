@@ -45,6 +45,10 @@ __all__ = ["PARALLEL_MIN_BATCH", "stick_hull"]
 
 #: relative rounding error of a float32 cell sum (192 terms; ~K^0.5 x 6e-8, with margin)
 F32_SUM_REL = 2e-6
+#: largest body rotation per physics step, rad (faster spins split the step; criterion (f))
+ROT_MAX = 0.05
+#: at most this many parts (faster spins than 16 ROT_MAX per step, 400 rad/s at 2 ms, are not split further)
+MAX_SPLIT = 16
 
 
 @njit(cache=True, error_model="numpy", fastmath=False, inline="always")
@@ -208,7 +212,18 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
     c0, c1, c2 = cache[b, 1], cache[b, 2], cache[b, 3]
     cdt = (cache[b, 4], cache[b, 5], cache[b, 6], cache[b, 7], cache[b, 8], cache[b, 9],
            cache[b, 10], cache[b, 11], cache[b, 12], cache[b, 13])
-    for _ in range(n_sub):
+    sub_left = n_sub
+    split_left = 0
+    hs = h
+    while sub_left > 0:
+        if split_left == 0:
+            # split a physics step so the body turns at most ROT_MAX per step (fast spin)
+            turn = abs(v[b, 2]) * h
+            split_left = int(math.ceil(min(turn, MAX_SPLIT * ROT_MAX) / ROT_MAX)) if turn > ROT_MAX else 1
+            hs = h / split_left
+        split_left -= 1
+        if split_left == 0:
+            sub_left -= 1
         vwx, vwy, w = v[b, 0], v[b, 1], v[b, 2]
         if at_rest_inside and vwx == 0.0 and vwy == 0.0 and w == 0.0:
             # at rest under a wrench the friction can hold: exact Coulomb answer, no solve
@@ -218,12 +233,12 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
             if pmax < 0.0:
                 pmax = 0.0
             continue
-        th = q[b, 2] + 0.5 * h * w  # frozen frame at the predicted mid-step orientation
+        th = q[b, 2] + 0.5 * hs * w  # frozen frame at the predicted mid-step orientation
         ct = math.cos(th)
         st = math.sin(th)
         vx = ct * vwx + st * vwy
         vy = -st * vwx + ct * vwy
-        hh = 0.5 * h
+        hh = 0.5 * hs
         sx = vx + hh * fb[b, 0] / m
         sy = vy + hh * fb[b, 1] / m
         sw = w + hh * fb[b, 2] / inertia_b
@@ -262,9 +277,9 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
             pmax = p
         nwx = ct * x0 - st * x1
         nwy = st * x0 + ct * x1
-        q[b, 0] += 0.5 * h * (vwx + nwx)
-        q[b, 1] += 0.5 * h * (vwy + nwy)
-        q[b, 2] += 0.5 * h * (w + x2)
+        q[b, 0] += 0.5 * hs * (vwx + nwx)
+        q[b, 1] += 0.5 * hs * (vwy + nwy)
+        q[b, 2] += 0.5 * hs * (w + x2)
         v[b, 0] = nwx
         v[b, 1] = nwy
         v[b, 2] = x2
@@ -285,34 +300,26 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
 PARALLEL_MIN_BATCH = 64
 
 
-def stick_hull(rx: np.ndarray, ry: np.ndarray, cw: np.ndarray, sF: np.ndarray,
-               sT: np.ndarray) -> np.ndarray:
-    """Per-env ``(F_lim, c_x, c_y, P_x, P_y, P_t)`` of the scaled limit set ``S LS`` used by the
-    at-rest test: ``F_lim = sum c_k``, ``c`` the centre of pressure, ``P`` the friction wrench
-    magnitude of pure rotation about the centroid (``sum c_k (-z x r_k / |r_k|, |r_k|)``)."""
-    r = np.hypot(rx, ry)
-    inv_r = np.divide(1.0, r, out=np.zeros_like(r), where=r > 0.0)
-    out = np.empty((cw.shape[0], 6))
-    _stick_hull(rx, ry, r, inv_r, np.ascontiguousarray(cw), sF, sT, out)
-    return out
-
-
 @njit(cache=True, error_model="numpy", fastmath=True)
-def _stick_hull(rx, ry, r, inv_r, cw, sF, sT, out):
-    for b in range(cw.shape[0]):
-        flim = cx = cy = px = py = pt = 0.0
-        for k in range(rx.shape[0]):
-            c = cw[b, k]
-            flim += c
-            cx += c * rx[k]
-            cy += c * ry[k]
-            pt += c * r[k]
-            px -= c * ry[k] * inv_r[k]
-            py += c * rx[k] * inv_r[k]
-        ratio = sT[b] / sF[b]
-        out[b, 0] = sF[b] * flim
-        out[b, 1] = cx / flim * ratio
-        out[b, 2] = cy / flim * ratio
-        out[b, 3] = sF[b] * px
-        out[b, 4] = sF[b] * py
-        out[b, 5] = sT[b] * pt
+def stick_hull(rx, ry, r, inv_r, cw, sF, sT, out):
+    """``out = (F_lim, c_x, c_y, P_x, P_y, P_t)`` of one env's scaled limit set ``S LS`` for the
+    at-rest test (``_sticks``), from its cell weights ``cw`` (K,) at cells ``rx, ry`` with radii
+    ``r`` and ``inv_r = 1/r`` (0 at the centroid): ``F_lim = sum c_k``, ``c`` the centre of
+    pressure, ``P`` the friction wrench of pure rotation about the centroid
+    (``sum c_k (-z x r_k / |r_k|, |r_k|)``)."""
+    flim = cx = cy = px = py = pt = 0.0
+    for k in range(rx.shape[0]):
+        c = cw[k]
+        flim += c
+        cx += c * rx[k]
+        cy += c * ry[k]
+        pt += c * r[k]
+        px -= c * ry[k] * inv_r[k]
+        py += c * rx[k] * inv_r[k]
+    ratio = sT / sF
+    out[0] = sF * flim
+    out[1] = cx / flim * ratio
+    out[2] = cy / flim * ratio
+    out[3] = sF * px
+    out[4] = sF * py
+    out[5] = sT * pt

@@ -12,66 +12,47 @@ Every draw comes from the environment's own seeded generator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import numpy as np
+from numba import njit
 
-from .friction import Quadrature, fit_pressures
-from .geometry import Body
+from .friction import fit_pressure
 
 PRESETS = ("none", "paper", "pressure", "hard")
 
-__all__ = ["PRESETS", "FrictionBatch", "draw_frictions", "N_UNIFORM", "N_NORMAL"]
+__all__ = ["PRESETS", "draw_friction", "N_UNIFORM", "N_NORMAL"]
 
 
-#: uniforms per episode (columns of ``u`` in :func:`draw_frictions`) and normals (``z``)
+#: uniforms per episode (``u`` in :func:`draw_friction`) and normals (``z``)
 N_UNIFORM = 5
 N_NORMAL = 5
 COEF_SCALE = np.array([1.0, 1.0, 0.7, 0.7, 0.7])
 
 
-@dataclass
-class FrictionBatch:
-    """Hidden parameters of n episodes: arrays (n,) and (n, 5), (n, 2), and normalised cell
-    loads ``loads`` (n, K) (sum 1 per row)."""
-
-    mu: np.ndarray
-    coef: np.ndarray
-    lam: np.ndarray
-    loads: np.ndarray
-    force_scale: np.ndarray
-    torque_scale: np.ndarray
-    mu_f_scale: np.ndarray
-    mass_scale: np.ndarray
-
-
-def draw_frictions(preset: str, body: Body, quad: Quadrature, u: np.ndarray,
-                   z: np.ndarray) -> FrictionBatch:
-    """Vectorised draw under ``preset`` from uniforms ``u`` (n, N_UNIFORM) and standard normals
-    ``z`` (n, N_NORMAL): ``u[:, 0]`` mu, ``u[:, 1:3]`` the centre offset (``hard``) or the force
-    and torque scales (``paper``), ``u[:, 3:5]`` finger friction and mass (``hard``); ``z`` the
-    log-polynomial coefficients of the pressure field."""
-    if preset not in PRESETS:
-        raise ValueError(f"preset must be one of {PRESETS}, got {preset!r}")
-    n, K = u.shape[0], quad.n_cells
-    one = np.ones(n)
-    coef, lam = np.zeros((n, 5)), np.zeros((n, 2))
-    loads = np.tile(quad.areas / quad.areas.sum(), (n, 1))
-    out = FrictionBatch(np.full(n, 0.5), coef, lam, loads, one.copy(), one.copy(), one.copy(),
-                        one.copy())
-    if preset == "paper":
-        out.force_scale, out.torque_scale = 0.5 + u[:, 1], 0.5 + u[:, 2]
-    elif preset in ("pressure", "hard"):
-        out.mu = 0.3 + 0.4 * u[:, 0]
-        centres = np.zeros((n, 2))
-        if preset == "hard":
-            r, a = 0.2 * body.radius * np.sqrt(u[:, 1]), 2 * np.pi * u[:, 2]
-            centres = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-            out.mu_f_scale, out.mass_scale = 0.8 + 0.4 * u[:, 3], 0.8 + 0.4 * u[:, 4]
-        loads = np.empty((n, K))
-        fit_pressures(np.ascontiguousarray(z * COEF_SCALE), centres, float(body.radius),
-                      np.ascontiguousarray(quad.points[:, 0]), np.ascontiguousarray(quad.points[:, 1]),
-                      quad.areas, np.ascontiguousarray(body.vertices[:, 0]),
-                      np.ascontiguousarray(body.vertices[:, 1]), coef, lam, loads)
-        out.loads = loads
-    return out
+@njit(cache=True, error_model="numpy")
+def draw_friction(preset, u, z, radius, px, py, areas, vx, vy, coef, lam, loads):
+    """One episode's hidden friction under ``PRESETS[preset]`` from uniforms ``u`` (N_UNIFORM,)
+    and standard normals ``z`` (N_NORMAL,): ``u[0]`` mu, ``u[1:3]`` the centre offset (``hard``)
+    or the force and torque scales (``paper``), ``u[3:5]`` finger friction and mass (``hard``);
+    ``z`` the log-polynomial coefficients of the pressure field. Writes the field ``coef`` (5,),
+    ``lam`` (2,) and the normalised cell loads ``loads`` (K,) (sum 1); returns
+    ``(mu, force_scale, torque_scale, mu_f_scale, mass_scale)``."""
+    mu, sF, sT, mu_f_scale, mass_scale = 0.5, 1.0, 1.0, 1.0, 1.0
+    if preset <= 1:  # none, paper: uniform pressure
+        coef[:] = 0.0
+        lam[:] = 0.0
+        tot = areas.sum()
+        for k in range(areas.shape[0]):
+            loads[k] = areas[k] / tot
+        if preset == 1:
+            sF, sT = 0.5 + u[1], 0.5 + u[2]
+        return mu, sF, sT, mu_f_scale, mass_scale
+    mu = 0.3 + 0.4 * u[0]
+    centre = np.zeros(2)
+    if preset == 3:  # hard
+        r, a = 0.2 * radius * math.sqrt(u[1]), 2 * math.pi * u[2]
+        centre[0], centre[1] = r * math.cos(a), r * math.sin(a)
+        mu_f_scale, mass_scale = 0.8 + 0.4 * u[3], 0.8 + 0.4 * u[4]
+    fit_pressure(z * COEF_SCALE, centre, radius, px, py, areas, vx, vy, coef, lam, loads)
+    return mu, sF, sT, mu_f_scale, mass_scale

@@ -4,18 +4,18 @@ Environment ``i`` owns a Philox4x64-10 counter-based stream (Salmon et al., SC'1
 stream of ``numpy.random.Philox`` with the same key: block ``n`` (n = 1, 2, ...) is
 ``philox4x64_10(counter=(n, 0, 0, 0), key)``, and a uniform is ``(x >> 11) * 2**-53`` as in
 ``numpy.random.Generator.random``. Keys come from ``SeedSequence`` exactly as ``Philox(seed_seq)``
-takes them. A counter-based stream lets one compiled loop draw every resetting environment's block
+takes them. A counter-based stream lets the compiled reset draw every resetting environment's block
 (numpy's generators would need a Python call per environment, ~2 us each).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-__all__ = ["philox_keys", "philox_uniforms", "box_muller"]
+__all__ = ["philox_keys", "philox_uniforms", "draw_stream", "box_muller"]
 
 _M0 = np.uint64(0xD2E7470EE14C6C93)
 _M1 = np.uint64(0xCA5A826395121157)
@@ -45,9 +45,9 @@ def _mulhilo(a, b):
 
 
 @njit(cache=True, inline="always")
-def _philox_block(n, k0, k1, out, j, at):
+def _philox_block(n, k0, k1, out, at):
     """Write the 4 uniforms of block counter ``(n, 0, 0, 0)`` under key ``(k0, k1)`` to
-    ``out[j, at:at + 4]``."""
+    ``out[at:at + 4]``."""
     c0, c1, c2, c3 = n, np.uint64(0), np.uint64(0), np.uint64(0)
     for _ in range(10):
         hi0, lo0 = _mulhilo(_M0, c0)
@@ -55,48 +55,41 @@ def _philox_block(n, k0, k1, out, j, at):
         c0, c1, c2, c3 = hi1 ^ c1 ^ k0, lo1, hi0 ^ c3 ^ k1, lo0
         k0 = k0 + _W0
         k1 = k1 + _W1
-    out[j, at] = (c0 >> _S11) * _INV53
-    out[j, at + 1] = (c1 >> _S11) * _INV53
-    out[j, at + 2] = (c2 >> _S11) * _INV53
-    out[j, at + 3] = (c3 >> _S11) * _INV53
+    out[at] = (c0 >> _S11) * _INV53
+    out[at + 1] = (c1 >> _S11) * _INV53
+    out[at + 2] = (c2 >> _S11) * _INV53
+    out[at + 3] = (c3 >> _S11) * _INV53
 
 
-@njit(cache=True, inline="always")
-def _draw_row(j, i, keys, counters, n_blocks, out):
+@njit(cache=True)
+def draw_stream(i, keys, counters, n_blocks, out):
+    """The next ``4 n_blocks`` uniforms of stream ``i`` into ``out`` (1-D); advances ``counters[i]``."""
     for m in range(n_blocks):
         counters[i] += np.uint64(1)
-        _philox_block(counters[i], keys[i, 0], keys[i, 1], out, j, 4 * m)
+        _philox_block(counters[i], keys[i, 0], keys[i, 1], out, 4 * m)
 
 
 @njit(cache=True)
 def _draw_serial(ids, keys, counters, n_blocks, out):
     for j in range(ids.shape[0]):
-        _draw_row(j, ids[j], keys, counters, n_blocks, out)
-
-
-@njit(cache=True, parallel=True)
-def _draw_parallel(ids, keys, counters, n_blocks, out):
-    for j in prange(ids.shape[0]):
-        _draw_row(j, ids[j], keys, counters, n_blocks, out)
+        draw_stream(ids[j], keys, counters, n_blocks, out[j])
 
 
 def philox_uniforms(ids: np.ndarray, keys: np.ndarray, counters: np.ndarray, n_blocks: int) -> np.ndarray:
     """The next ``4 n_blocks`` uniforms in [0, 1) of the streams ``ids`` (distinct indices into
     ``keys`` (B, 2) and ``counters`` (B,), both uint64): rows (len(ids), 4 n_blocks). Advances
-    ``counters[ids]`` by ``n_blocks``."""
+    ``counters[ids]`` by ``n_blocks``. (The core draws inside its compiled reset, ``draw_stream``.)"""
     ids = np.ascontiguousarray(ids, dtype=np.int64)
     out = np.empty((ids.shape[0], 4 * int(n_blocks)))
-    # threads only for large batches (starting the pool costs ~0.1 ms, ~300 envs' draws)
-    (_draw_parallel if ids.shape[0] >= 2048 else _draw_serial)(ids, keys, counters, int(n_blocks), out)
+    _draw_serial(ids, keys, counters, int(n_blocks), out)
     return out
 
 
-def box_muller(u: Any) -> np.ndarray:
-    """Standard normals from uniforms ``u`` (n, 2m) in [0, 1): columns (2j, 2j+1) give
-    ``sqrt(-2 ln(1 - u_a)) (cos 2 pi u_b, sin 2 pi u_b)``; returns (n, 2m)."""
-    u = np.asarray(u, dtype=float)
-    r = np.sqrt(-2.0 * np.log1p(-u[:, 0::2]))
-    a = 2.0 * np.pi * u[:, 1::2]
-    z = np.empty_like(u)
-    z[:, 0::2], z[:, 1::2] = r * np.cos(a), r * np.sin(a)
-    return z
+@njit(cache=True)
+def box_muller(u, out):
+    """Standard normals ``out`` (m,) from uniforms ``u`` (>= 2 ceil(m / 2)) in [0, 1): pair ``j``
+    gives ``sqrt(-2 ln(1 - u_2j)) (cos 2 pi u_2j+1, sin 2 pi u_2j+1)``."""
+    for j in range(out.shape[0]):
+        r = math.sqrt(-2.0 * math.log1p(-u[j - j % 2]))
+        a = 2.0 * math.pi * u[j - j % 2 + 1]
+        out[j] = r * math.cos(a) if j % 2 == 0 else r * math.sin(a)

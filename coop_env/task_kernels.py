@@ -11,10 +11,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
-from .physics import _integrate_env
-from .trajectories import AMP, C0, C1, FREQ, N_SIN, PHASE, T_BLEND, D
+from .friction import GRAVITY
+from .physics import _integrate_env, stick_hull
+from .presets import N_NORMAL, N_UNIFORM, draw_friction
+from .rng import box_muller, draw_stream
+from .trajectories import AMP, C0, C1, FREQ, N_DRAWS, N_SIN, PHASE, T_BLEND, D, sample_trajectory
 
 PI = math.pi
 
@@ -236,3 +240,62 @@ def step_serial(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v
                   power, iters, control_dt, params, t, steps, max_cycles, use_term, term_pos,
                   term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated, truncated,
                   ep, eth, maxfn, qd, dqd, ddqd)
+
+
+#: stream layout of one reset: trajectory and friction uniforms, then Box-Muller pairs for the normals
+N_U = N_DRAWS + N_UNIFORM
+N_BLOCKS = -(-(N_U + 2 * ((N_NORMAL + 1) // 2)) // 4)  # Philox blocks of 4 uniforms
+
+
+@njit(cache=True, error_model="numpy")
+def _reset_env(i, keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
+               body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
+               cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad):
+    """Start a new episode in env ``i``: draw its block of ``N_BLOCKS`` from its stream, sample the
+    reference (``trajectories``) and the hidden friction (``presets``), reset the state."""
+    u = np.empty(4 * N_BLOCKS)
+    draw_stream(i, keys, counters, N_BLOCKS, u)
+    z = np.empty(N_NORMAL)
+    box_muller(u[N_U:], z)
+    sample_trajectory(task, u[:N_DRAWS], params[i], q[i])
+    mu_i, sF[i], sT[i], mfs, ms = draw_friction(preset, u[N_DRAWS:N_U], z, radius, px, py, areas, vx, vy,
+                                               coef[i], lam[i], cw[i])
+    m = body_mass * ms
+    mass[i], inertia[i], mu[i], mu_f_true[i] = m, body_inertia * ms, mu_i, mu_f * mfs
+    scale = mu_i * m * GRAVITY
+    ok = True
+    for k in range(cw.shape[1]):
+        w = cw[i, k] * scale
+        if not (w >= 0.0 and math.isfinite(w)):
+            ok = False
+        cw[i, k] = w
+        cw32[i, k] = w
+    bad[i] = not ok
+    stick_hull(px, py, r, inv_r, cw[i], sF[i], sT[i], stick[i])
+    v[i, :] = 0.0
+    t[i] = 0.0
+    steps[i] = 0
+    forces[i] = 0.0
+    done[i] = False
+    cache[i, :] = 0.0
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def reset_parallel(ids, keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
+                   body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
+                   cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad):
+    """:func:`_reset_env` for every env in ``ids`` (distinct)."""
+    for j in prange(ids.shape[0]):
+        _reset_env(ids[j], keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
+                   body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
+                   cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_serial(ids, keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
+                 body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
+                 cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad):
+    for j in range(ids.shape[0]):
+        _reset_env(ids[j], keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
+                   body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
+                   cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad)

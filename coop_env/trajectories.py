@@ -11,6 +11,7 @@ with ``s`` the quintic minimum-jerk blend ``10 u^3 - 15 u^4 + 6 u^5``. Parameter
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 N_SIN = 3
 #: parameter layout along the last axis
@@ -21,7 +22,7 @@ N_DRAWS = 6 + 9 * N_SIN  # uniforms drawn per episode
 
 TASKS = ("paper", "circle", "figure8", "line", "random", "hold")
 
-__all__ = ["TASKS", "N_PARAMS", "N_DRAWS", "sample_trajectories", "evaluate"]
+__all__ = ["TASKS", "N_PARAMS", "N_DRAWS", "sample_trajectory", "sample_trajectories", "evaluate"]
 
 
 def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -45,9 +46,10 @@ def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return q + Dl * np.where(has, s, 0.0), dq + Dl * ds, ddq + Dl * dds
 
 
-def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised draw: parameters (n, 3, N_PARAMS) and start poses (n, 3) from uniforms
-    ``u`` (n, N_DRAWS) in [0, 1).
+@njit(cache=True, error_model="numpy")
+def sample_trajectory(task: int, u: np.ndarray, p: np.ndarray, q0: np.ndarray) -> None:
+    """One episode's parameters ``p`` (3, N_PARAMS) and start pose ``q0`` (3,), written in full,
+    from uniforms ``u`` (N_DRAWS,) in [0, 1); ``task`` indexes ``TASKS``.
 
     - ``paper``: X = sin t, Y = cos t, theta = 0.5 sin t; start (1, 0.5, 0.2) (Section IV).
     - ``circle``: radius 0.15-0.3 m, period 8-16 s, random centre, phase and direction; theta
@@ -58,55 +60,67 @@ def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarra
     - ``hold``: a minimum-jerk move to a random pose 0.1-0.3 m away within 2-4 s, then hold.
 
     Except for ``paper``, the start pose is the reference's initial pose plus a small offset
-    (up to 2 cm, 0.05 rad). Columns: ``u[:, 0:3]`` pose, ``u[:, 3:6]`` offset, ``u[:, 6:]`` task.
+    (up to 2 cm, 0.05 rad). Columns: ``u[0:3]`` pose, ``u[3:6]`` offset, ``u[6:]`` task.
     """
+    p[:] = 0.0
+    if task == 0:  # paper
+        p[0, AMP], p[0, FREQ], p[0, PHASE] = 1.0, 1.0, 0.0
+        p[1, AMP], p[1, FREQ], p[1, PHASE] = 1.0, 1.0, np.pi / 2
+        p[2, AMP], p[2, FREQ], p[2, PHASE] = 0.5, 1.0, 0.0
+        q0[0], q0[1], q0[2] = 1.0, 0.5, 0.2
+        return
+    p[0, C0] = -0.2 + 0.4 * u[0]
+    p[1, C0] = -0.2 + 0.4 * u[1]
+    p[2, C0] = -np.pi + 2 * np.pi * u[2]
+    if task == 1:  # circle
+        r = 0.15 + 0.15 * u[6]
+        w = 2 * np.pi / (8.0 + 8.0 * u[7]) * (1.0 if u[8] < 0.5 else -1.0)
+        ph = 2 * np.pi * u[9]
+        p[0, AMP], p[0, FREQ], p[0, PHASE] = r, w, ph + np.pi / 2
+        p[1, AMP], p[1, FREQ], p[1, PHASE] = r, w, ph
+        p[2, C1] = w * (-0.5 + u[10])
+    elif task == 2:  # figure8
+        a, b = 0.15 + 0.15 * u[6], 0.08 + 0.07 * u[7]
+        w = 2 * np.pi / (10.0 + 6.0 * u[8])
+        p[0, AMP], p[0, FREQ] = a, w
+        p[1, AMP], p[1, FREQ] = b, 2 * w
+        p[2, AMP], p[2, FREQ] = 0.3, w
+    elif task == 3:  # line
+        speed, ang = 0.03 + 0.07 * u[6], 2 * np.pi * u[7]
+        p[0, C1], p[1, C1] = speed * np.cos(ang), speed * np.sin(ang)
+        p[2, C1] = -0.1 + 0.2 * u[8]
+    elif task == 4:  # random
+        i = 6
+        for axis in range(3):
+            scale = 0.3 if axis == 2 else 0.1
+            for j in range(N_SIN):
+                p[axis, AMP + j] = (0.3 + 0.7 * u[i]) * scale / (1 + j)
+                p[axis, FREQ + j] = 0.2 + 1.0 * u[i + 1]
+                p[axis, PHASE + j] = 2 * np.pi * u[i + 2]
+                i += 3
+    else:  # hold
+        dist, ang = 0.1 + 0.2 * u[6], 2 * np.pi * u[7]
+        p[0, D], p[1, D] = dist * np.cos(ang), dist * np.sin(ang)
+        p[2, D] = -0.5 + u[8]
+        T = 2.0 + 2.0 * u[9]
+        p[0, T_BLEND], p[1, T_BLEND], p[2, T_BLEND] = T, T, T
+    for ax in range(3):  # the blend is 0 at t = 0
+        q = p[ax, C0]
+        for j in range(N_SIN):
+            q += p[ax, AMP + j] * np.sin(p[ax, PHASE + j])
+        q0[ax] = q
+    q0[0] += -0.02 + 0.04 * u[3]
+    q0[1] += -0.02 + 0.04 * u[4]
+    q0[2] += -0.05 + 0.1 * u[5]
+
+
+def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sample_trajectory` for rows of ``u`` (n, N_DRAWS): parameters (n, 3, N_PARAMS)
+    and start poses (n, 3)."""
     if task not in TASKS:
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-    u = np.asarray(u, dtype=float)
-    n = u.shape[0]
-    p = np.zeros((n, 3, N_PARAMS))
-
-    def U(i: int, lo: float, hi: float) -> np.ndarray:
-        return lo + (hi - lo) * u[:, i]
-
-    def sin_term(axis: int, j: int, amp, w, phase) -> None:
-        p[:, axis, AMP + j], p[:, axis, FREQ + j], p[:, axis, PHASE + j] = amp, w, phase
-
-    if task == "paper":
-        sin_term(0, 0, 1.0, 1.0, 0.0)
-        sin_term(1, 0, 1.0, 1.0, np.pi / 2)
-        sin_term(2, 0, 0.5, 1.0, 0.0)
-        return p, np.tile([1.0, 0.5, 0.2], (n, 1))
-    p[:, 0, C0], p[:, 1, C0], p[:, 2, C0] = U(0, -0.2, 0.2), U(1, -0.2, 0.2), U(2, -np.pi, np.pi)
-    if task == "circle":
-        r = U(6, 0.15, 0.3)
-        w = 2 * np.pi / U(7, 8.0, 16.0) * np.where(u[:, 8] < 0.5, 1.0, -1.0)
-        ph = U(9, 0, 2 * np.pi)
-        sin_term(0, 0, r, w, ph + np.pi / 2)
-        sin_term(1, 0, r, w, ph)
-        p[:, 2, C1] = w * U(10, -0.5, 0.5)
-    elif task == "figure8":
-        a, b = U(6, 0.15, 0.3), U(7, 0.08, 0.15)
-        w = 2 * np.pi / U(8, 10.0, 16.0)
-        sin_term(0, 0, a, w, 0.0)
-        sin_term(1, 0, b, 2 * w, 0.0)
-        sin_term(2, 0, 0.3, w, 0.0)
-    elif task == "line":
-        speed, ang = U(6, 0.03, 0.1), U(7, 0, 2 * np.pi)
-        p[:, 0, C1], p[:, 1, C1] = speed * np.cos(ang), speed * np.sin(ang)
-        p[:, 2, C1] = U(8, -0.1, 0.1)
-    elif task == "random":
-        i = 6
-        for axis, scale in ((0, 0.1), (1, 0.1), (2, 0.3)):
-            for j in range(N_SIN):
-                sin_term(axis, j, U(i, 0.3, 1.0) * scale / (1 + j), U(i + 1, 0.2, 1.2),
-                         U(i + 2, 0, 2 * np.pi))
-                i += 3
-    elif task == "hold":
-        dist, ang = U(6, 0.1, 0.3), U(7, 0, 2 * np.pi)
-        p[:, 0, D], p[:, 1, D] = dist * np.cos(ang), dist * np.sin(ang)
-        p[:, 2, D] = U(8, -0.5, 0.5)
-        p[:, :, T_BLEND] = U(9, 2.0, 4.0)[:, None]
-    q0 = p[..., C0] + (p[..., AMP:FREQ] * np.sin(p[..., PHASE:])).sum(-1)  # blend is 0 at t=0
-    off = np.stack([U(3, -0.02, 0.02), U(4, -0.02, 0.02), U(5, -0.05, 0.05)], axis=1)
-    return p, q0 + off
+    u = np.ascontiguousarray(u, dtype=float)
+    p, q0 = np.empty((u.shape[0], 3, N_PARAMS)), np.empty((u.shape[0], 3))
+    for i in range(u.shape[0]):
+        sample_trajectory(TASKS.index(task), u[i], p[i], q0[i])
+    return p, q0

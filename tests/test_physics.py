@@ -141,7 +141,7 @@ def _smooth_episode(physics_dt, preset, seed):
 
 
 @pytest.mark.parametrize("preset,seed", [("pressure", 0), ("pressure", 1), ("paper", 2),
-                                         ("hard", 3)])
+                                         ("hard", 3), ("hard", 2)])  # hard 2 spins at ~50 rad/s
 def test_f_default_step_matches_ten_times_smaller_step(preset, seed):
     from coop_env.config import DEFAULTS
 
@@ -161,21 +161,20 @@ def test_cell_loads_are_the_fitted_field_on_the_quadrature(preset):
 
 
 def test_pressure_fit_weakens_fields_it_cannot_tilt_positively():
-    from coop_env.friction import PressureField, fit_pressures
+    from coop_env.friction import PressureField, fit_pressure
 
     core = CoopPushCore(1, preset="hard")
     q, v = core.quad, core.body.vertices
-    coefs = np.array([[0.0, 0.0, 0.0, 0.0, 0.0], [6.0, -6.0, 5.0, 4.0, 5.0]])
-    centres = np.array([[0.0, 0.0], [0.9 * core.body.radius, 0.0]])  # second: too far out at first
-    coef, lam, loads = np.zeros((2, 5)), np.zeros((2, 2)), np.zeros((2, q.n_cells))
-    fit_pressures(coefs, centres, core.body.radius, q.points[:, 0].copy(), q.points[:, 1].copy(), q.areas,
-                  v[:, 0].copy(), v[:, 1].copy(), coef, lam, loads)
-    np.testing.assert_allclose(loads.sum(1), 1.0)
-    assert (loads > 0).all()
-    np.testing.assert_allclose(loads[0], q.areas / q.areas.sum())
-    assert 0 < np.abs(coef[1]).max() < 6.0  # weakened, not dropped
-    np.testing.assert_allclose(loads[1], cell_weights(PressureField(coef[1], lam[1], core.body.radius), q, 1.0),
-                               rtol=1e-9)
+    cells = (q.points[:, 0].copy(), q.points[:, 1].copy(), q.areas, v[:, 0].copy(), v[:, 1].copy())
+    coef, lam, loads = np.zeros(5), np.zeros(2), np.zeros(q.n_cells)
+    fit_pressure(np.zeros(5), np.zeros(2), core.body.radius, *cells, coef, lam, loads)
+    np.testing.assert_allclose(loads, q.areas / q.areas.sum())
+    # strong field, centre too far out at first: weakened (not dropped) until positive
+    fit_pressure(np.array([6.0, -6.0, 5.0, 4.0, 5.0]), np.array([0.9 * core.body.radius, 0.0]),
+                 core.body.radius, *cells, coef, lam, loads)
+    assert loads.sum() == pytest.approx(1.0) and (loads > 0).all()
+    assert 0 < np.abs(coef).max() < 6.0
+    np.testing.assert_allclose(loads, cell_weights(PressureField(coef, lam, core.body.radius), q, 1.0), rtol=1e-9)
 
 
 def test_newton_solve_does_not_stall_under_random_pushes():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from coop_env import CoopPushCore
-from coop_env import core as core_mod
+from coop_env import task_kernels as core_mod
 from coop_env import trajectories as traj
 from coop_env.rng import box_muller, philox_keys, philox_uniforms
 
@@ -24,8 +24,9 @@ def test_philox_uniforms_are_numpy_philox_bit_for_bit(n):
 
 
 def test_box_muller_gives_standard_normals():
-    u = np.random.default_rng(0).random((200_000, 2))
-    z = box_muller(u).ravel()
+    u = np.random.default_rng(0).random(200_000)
+    z = np.empty(200_000)
+    box_muller(u, z)
     assert abs(z.mean()) < 0.01 and abs(z.std() - 1.0) < 0.01
     assert abs(np.mean(np.abs(z) < 1.0) - 0.6827) < 0.005
 
@@ -40,7 +41,7 @@ def test_reset_draws_the_documented_stream_of_each_env():
         u = np.random.Generator(np.random.Philox(ss)).random(2 * n)
         episode = u[n:] if i == 2 else u[:n]
         params, _ = traj.sample_trajectories("random", episode[None, :traj.N_DRAWS])
-        np.testing.assert_array_equal(core.params[i], params[0])
+        np.testing.assert_array_equal(core.params[i], params[0])  # the same compiled sampler
         assert core.mu[i] == 0.3 + 0.4 * episode[traj.N_DRAWS]
     assert core._rng_ctr.tolist() == [core_mod.N_BLOCKS] * 2 + [2 * core_mod.N_BLOCKS, core_mod.N_BLOCKS]
 
