@@ -53,6 +53,9 @@ def test_quick_json_ours_figures(quick):
         # env-steps/s = B / seconds per call
         assert f["per_s"] == pytest.approx(f["batch"] * 1e3 / f["ms_per_call"], rel=1e-9)
         assert f["batch"] == 256 and f["fingers"] == 3 and f["calls"] >= 2 * bench.CHUNKS
+    # the step calls alone are faster than the loop with its resets, measured over the same calls
+    assert ours["core_step_only"]["per_s"] > ours["core"]["median_per_s"]
+    assert 0.0 < ours["core"]["reset_share"] < 1.0
     optional = {"parallel_env": _has("coop_env.parallel"),
                 "vector_env": "CoopPush-v0" in gymnasium.registry,
                 "baseline": _has("baselines.policy"),
@@ -136,7 +139,7 @@ def test_ratios_and_targets_from_figures(monkeypatch):
         return {"per_s": per_s, "median_per_s": per_s, "ms_per_call": 1.0, "calls": 6, **kw}
 
     monkeypatch.setattr(bench, "bench_parallel_env", lambda s, seed=0: fig(40_000.0))
-    monkeypatch.setattr(bench, "bench_core", lambda B, s, autoreset=True, seed=0, **k: fig(2e6))
+    monkeypatch.setattr(bench, "bench_core", lambda B, s, seed=0, **k: fig(2e6, step_only=fig(3e6)))
     monkeypatch.setattr(bench, "bench_vector_env", lambda B, s, seed=0: fig(5e5))
     monkeypatch.setattr(bench, "bench_baseline", lambda B, s, seed=0: fig(30_000.0))
     monkeypatch.setattr(bench, "bench_coordination", lambda n, seed=0, quick=False: {
@@ -148,6 +151,7 @@ def test_ratios_and_targets_from_figures(monkeypatch):
     res = bench.run_benchmarks(batch=64, seconds=0.01, peers=True)
     assert res["ratios"]["parallel_env_vs_mpe2"] == pytest.approx(10.0)
     assert res["ratios"]["core_vs_vmas"] == pytest.approx(2.0)
+    assert res["ratios"]["core_step_only_vs_vmas"] == pytest.approx(3.0)
     assert res["ratios"]["vector_env_vs_vmas"] == pytest.approx(0.5)
     assert res["ratios"]["coordination_vs_cvxpy"] == pytest.approx(5000.0)
     t = res["targets"]

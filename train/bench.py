@@ -7,14 +7,16 @@ Figures (steps per second unless stated):
 - ``parallel_env``: one PettingZoo ``parallel_env()`` step (3 agents, default configuration,
   pre-generated random actions, reset when every agent is done);
 - ``core``: ``CoopPushCore(num_envs=B).step`` in env-steps/s, done environments reset each step
-  (``core_step_only``: without the resets); ``vector_env``: ``gymnasium.make_vec("CoopPush-v0",
-  vectorization_mode="vector_entry_point")`` with its own autoreset;
+  (``core_step_only``: the step calls of that loop alone, the resets' time left out);
+  ``vector_env``: ``gymnasium.make_vec("CoopPush-v0", vectorization_mode="vector_entry_point")``
+  with its own autoreset;
 - ``baseline``: ``make_policy("baseline").act_batch`` + ``core.step`` on the batch (paper's wrench
   controller, eq. 34-37, and minimax force distribution, eq. 38-42);
 - ``coordination``: whatever ``baselines.coordination.benchmark(n, seed)`` reports (decisions/s);
 - ``memory``: bytes of the core's arrays per environment, and the ``tracemalloc`` growth from
   B = 64 to B = 4096 per added environment;
-- ``scaling``: time per step against quadrature cells, fingers and batch size.
+- ``scaling``: time per step call (of the loop with resets) against quadrature cells, fingers
+  and batch size.
 
 Every rate is the best of three timed chunks (the ``timeit`` convention: on a shared machine the
 fastest chunk is the least disturbed one) after a warm-up that compiles the numba kernels; each
@@ -121,14 +123,20 @@ def _action_pool(rng: np.random.Generator, B: int, N: int, n: int = 8) -> list[n
     return [rng.uniform(-1.0, 1.0, size=(B, N, 2)) for _ in range(n)]
 
 
-def _core_runner(core: CoopPushCore, pool: list[np.ndarray], autoreset: bool) -> Callable[[], Any]:
+def _core_runner(core: CoopPushCore, pool: list[np.ndarray], clock: list[float]) -> Callable[[], Any]:
+    """One ``core.step`` under the next pooled actions, then ``reset`` of the envs that finished;
+    adds the step's own seconds to ``clock[0]`` and the resets' to ``clock[1]``."""
     i = [0]
 
     def step() -> None:
+        t0 = time.perf_counter()
         core.step(pool[i[0] % len(pool)])
+        t1 = time.perf_counter()
+        clock[0] += t1 - t0
         i[0] += 1
-        if autoreset and core.done.any():
+        if core.done.any():
             core.reset(env_ids=np.flatnonzero(core.done))
+            clock[1] += time.perf_counter() - t1
 
     return step
 
@@ -164,16 +172,26 @@ def bench_parallel_env(seconds: float, seed: int = 0) -> dict[str, Any]:
     return _figure(r, agents=len(agents), episodes_reset=resets[0])
 
 
-def bench_core(B: int, seconds: float, autoreset: bool = True, seed: int = 0,
-               **config: Any) -> dict[str, Any]:
-    """``CoopPushCore(num_envs=B, **config).step`` env-steps/s under random actions."""
+def bench_core(B: int, seconds: float, seed: int = 0, **config: Any) -> dict[str, Any]:
+    """``CoopPushCore(num_envs=B, **config).step`` under random actions, done envs reset after
+    each step: env-steps/s of the loop (``per_s``), and ``step_only`` the same figure for the
+    step calls alone (the time of the resets left out) over the same timed calls."""
     core = CoopPushCore(num_envs=B, **config)
     core.reset(seed=seed)
     pool = _action_pool(np.random.default_rng(seed), B, core.n_fingers)
-    r = time_rate(_core_runner(core, pool, autoreset), seconds)
-    return _figure(r, per_call=B, batch=B, cells=core.quad.n_cells, fingers=core.n_fingers,
-                   substeps=core.cfg.n_substeps,
-                   mean_newton_iters=float(core.newton_iters.mean()))
+    clock = [0.0, 0.0]
+    fn = _core_runner(core, pool, clock)
+    for _ in range(2):  # warm-up outside the clock
+        fn()
+    clock[:] = [0.0, 0.0]
+    r = time_rate(fn, seconds, warmup=0)
+    total = clock[0] + clock[1]
+    step_only = {"calls_per_s": r["calls"] / clock[0], "median_calls_per_s": r["calls"] / clock[0],
+                 "calls": r["calls"]}
+    extra = dict(batch=B, cells=core.quad.n_cells, fingers=core.n_fingers, substeps=core.cfg.n_substeps,
+                 mean_newton_iters=float(core.newton_iters.mean()))
+    return _figure(r, per_call=B, reset_share=clock[1] / total, **extra,
+                   step_only=_figure(step_only, per_call=B, **extra))
 
 
 def bench_vector_env(B: int, seconds: float, seed: int = 0) -> dict[str, Any]:
@@ -283,14 +301,14 @@ def bench_scaling(B: int, seconds: float, quick: bool = False) -> dict[str, list
     """Time per step against quadrature cells (at B), fingers (at B) and batch size."""
     out: dict[str, list[dict[str, Any]]] = {"quadrature": [], "fingers": [], "batch": []}
     for q in QUADRATURES:
-        f = bench_core(B, seconds, autoreset=False, quadrature=q)
+        f = bench_core(B, seconds, quadrature=q)["step_only"]
         out["quadrature"].append({"quadrature": q, **f})
     for n in FINGERS:
         cfg, closure = _config_for_fingers(n)
-        f = bench_core(B, seconds, autoreset=False, config=cfg)
+        f = bench_core(B, seconds, config=cfg)["step_only"]
         out["fingers"].append({"fingers": n, "force_closure": closure, **f})
     for b in BATCHES if not quick else tuple(x for x in BATCHES if x <= max(B, 64)):
-        f = bench_core(b, seconds, autoreset=False)
+        f = bench_core(b, seconds)["step_only"]
         out["batch"].append({"batch_size": b, **f})
     return out
 
@@ -431,9 +449,8 @@ def run_benchmarks(batch: int = 4096, seconds: float = 1.0, peers: bool = False,
     _log(verbose, "parallel_env ...")
     ours["parallel_env"] = _try(errors, "parallel_env", lambda: bench_parallel_env(seconds, seed))
     _log(verbose, f"core B={batch} ...")
-    ours["core"] = _try(errors, "core", lambda: bench_core(batch, seconds, True, seed))
-    ours["core_step_only"] = _try(errors, "core_step_only",
-                                  lambda: bench_core(batch, seconds, False, seed))
+    ours["core"] = _try(errors, "core", lambda: bench_core(batch, seconds, seed))
+    ours["core_step_only"] = None if ours["core"] is None else ours["core"].pop("step_only")
     _log(verbose, "vector env ...")
     ours["vector_env"] = _try(errors, "vector_env", lambda: bench_vector_env(batch, seconds, seed))
     _log(verbose, "baseline policy ...")
@@ -522,7 +539,7 @@ def format_table(res: dict[str, Any]) -> str:
     lines.append("ours")
     row("parallel_env step (3 agents)", o.get("parallel_env"), "steps/s", "parallel_env")
     row(f"core.step B={B} (+resets)", o.get("core"), "env-steps/s", "core")
-    row(f"core.step B={B} (no resets)", o.get("core_step_only"), "env-steps/s", "core_step_only")
+    row(f"core.step B={B} (step calls only)", o.get("core_step_only"), "env-steps/s", "core")
     row(f"vector env B={B}", o.get("vector_env"), "env-steps/s", "vector_env")
     row(f"baseline policy + core B={B}", o.get("baseline"), "env-steps/s", "baseline")
     c = o.get("coordination")
@@ -552,7 +569,7 @@ def format_table(res: dict[str, Any]) -> str:
                 + f"; best {vm['torch_threads']})")
     sc = o.get("scaling")
     if sc:
-        lines += ["", "scaling (core.step, no resets)",
+        lines += ["", "scaling (core.step calls of the loop with resets)",
                   f"  {'what':<22} {'cells':>6} {'fingers':>8} {'B':>6} {'ms/step':>10} "
                   f"{'us/env-step':>12} {'env-steps/s':>12}"]
         for kind, key in (("quadrature", "quadrature"), ("fingers", "fingers"),
