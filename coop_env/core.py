@@ -14,10 +14,10 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import PressureField, polygon_quadrature
-from .physics import PARALLEL_MIN_BATCH
 from .presets import PRESETS
 from .rng import philox_keys
 from .task_kernels import (
+    PARALLEL_MIN_BATCH,
     post_parallel,
     post_serial,
     post_subset,
@@ -91,8 +91,8 @@ class CoopPushCore:
         self._rx = np.ascontiguousarray(self.quad.points[:, 0])
         self._ry = np.ascontiguousarray(self.quad.points[:, 1])
         self._rx32, self._ry32 = self._rx.astype(np.float32), self._ry.astype(np.float32)
-        self._radius = float(np.hypot(self._rx32, self._ry32).max())
         self._r = np.hypot(self._rx, self._ry)
+        self._radius = float(self._r.max())
         self._inv_r = np.divide(1.0, self._r, out=np.zeros_like(self._r), where=self._r > 0.0)
         self._vx = np.ascontiguousarray(cfg.body.vertices[:, 0], dtype=float)
         self._vy = np.ascontiguousarray(cfg.body.vertices[:, 1], dtype=float)

@@ -41,7 +41,7 @@ if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY
     # torch's libgomp and its spinning workers slow torch 4x on 2 cores (docs/performance.md)
     numba.config.THREADING_LAYER_PRIORITY = ["tbb", "workqueue", "omp"]
 
-__all__ = ["PARALLEL_MIN_BATCH", "stick_hull"]
+__all__ = ["stick_hull"]
 
 #: relative rounding error of a float32 cell sum (192 terms; ~K^0.5 x 6e-8, with margin)
 F32_SUM_REL = 2e-6
@@ -295,9 +295,6 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
         cache[b, 3] = c2
         for j in range(10):
             cache[b, 4 + j] = cdt[j]
-
-
-PARALLEL_MIN_BATCH = 64
 
 
 @njit(cache=True, error_model="numpy", fastmath=True)

@@ -89,7 +89,9 @@ def philox_uniforms(ids: np.ndarray, keys: np.ndarray, counters: np.ndarray, n_b
 def box_muller(u, out):
     """Standard normals ``out`` (m,) from uniforms ``u`` (>= 2 ceil(m / 2)) in [0, 1): pair ``j``
     gives ``sqrt(-2 ln(1 - u_2j)) (cos 2 pi u_2j+1, sin 2 pi u_2j+1)``."""
-    for j in range(out.shape[0]):
-        r = math.sqrt(-2.0 * math.log1p(-u[j - j % 2]))
-        a = 2.0 * math.pi * u[j - j % 2 + 1]
-        out[j] = r * math.cos(a) if j % 2 == 0 else r * math.sin(a)
+    for j in range(0, out.shape[0], 2):
+        r = math.sqrt(-2.0 * math.log1p(-u[j]))
+        a = 2.0 * math.pi * u[j + 1]
+        out[j] = r * math.cos(a)
+        if j + 1 < out.shape[0]:
+            out[j + 1] = r * math.sin(a)

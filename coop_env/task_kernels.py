@@ -21,6 +21,8 @@ from .rng import box_muller, draw_stream
 from .trajectories import AMP, C0, C1, FREQ, N_DRAWS, N_SIN, PHASE, T_BLEND, D, sample_trajectory
 
 PI = math.pi
+#: threaded kernels from this batch size on (below it starting the pool costs more than it saves)
+PARALLEL_MIN_BATCH = 64
 
 
 @njit(cache=True, error_model="numpy", inline="always")

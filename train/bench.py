@@ -94,7 +94,8 @@ def time_rate(fn: Callable[[], Any], seconds: float, warmup: int = 2) -> dict[st
 
 def _figure(r: dict[str, float], per_call: int = 1, **extra: Any) -> dict[str, Any]:
     """Rate dict -> figure: ``per_s`` (items/s, items = ``per_call`` per call), ``ms_per_call``."""
-    return {"per_s": r["calls_per_s"] * per_call, "median_per_s": r["median_calls_per_s"] * per_call,
+    med = r.get("median_calls_per_s")
+    return {"per_s": r["calls_per_s"] * per_call, "median_per_s": None if med is None else med * per_call,
             "ms_per_call": 1e3 / r["calls_per_s"], "calls": r["calls"], **extra}
 
 
@@ -186,8 +187,7 @@ def bench_core(B: int, seconds: float, seed: int = 0, **config: Any) -> dict[str
     clock[:] = [0.0, 0.0]
     r = time_rate(fn, seconds, warmup=0)
     total = clock[0] + clock[1]
-    step_only = {"calls_per_s": r["calls"] / clock[0], "median_calls_per_s": r["calls"] / clock[0],
-                 "calls": r["calls"]}
+    step_only = {"calls_per_s": r["calls"] / clock[0], "calls": r["calls"]}  # over all timed calls: no median
     extra = dict(batch=B, cells=core.quad.n_cells, fingers=core.n_fingers, substeps=core.cfg.n_substeps,
                  mean_newton_iters=float(core.newton_iters.mean()))
     return _figure(r, per_call=B, reset_share=clock[1] / total, **extra,
