@@ -5,7 +5,7 @@ The lower level of the paper's planner computes the generalized force ``u_bar = 
 
 - error dynamics ``e' = A e + B u0 + B (Xi Theta* - Xi Theta) + B d`` with
   ``A = [[0, I], [-K1, -K2]]``, ``B = [[0], [I]]`` (eq. 20-21; K1 on the *position* error,
-  DESIGN.md erratum 5);
+  erratum 5; the errata are numbered as in ``docs/design.md``, "Errata, as verified");
 - ``P`` from the Riccati-like equation (eq. 30)
   ``P A + A^T P + Q - P B (R^-1 - rho^-2 I) B^T P = 0``, which needs ``R <= rho^2 I`` (eq. 35)
   and reduces to the Lyapunov equation ``P A + A^T P + Q = 0`` for ``R = rho^2 I`` (erratum 7);
@@ -369,7 +369,7 @@ def check_sampling(design: HinfDesign, h: float, eta: float = 0.0, margin: float
     raise ValueError(
         f"rho={design.rho:g} is not stable at the control period {h * 1e3:g} ms (control_dt={h}):"
         f" the sampled-data loop has spectral radius {radius:.4g} (gain margin required "
-        f"{margin:g}; README 'Paper reproduction', erratum 8){hint}")
+        f"{margin:g}; docs/design.md, erratum 8){hint}")
 
 
 # ---------------------------------------------------------------------------------- network

@@ -16,7 +16,7 @@ is an upper bound by construction). The two levels of the planner (Section III):
 | ``oracle`` | exact linearisation, true friction, mass, inertia | minimax (true mu_f) | yes, core= |
 | ``qp`` | NN-H-inf | minimum sum of squared forces | no |
 
-Sampling (DESIGN.md erratum 8): the policy acts every ``config.control_dt`` with the forces held.
+Sampling (docs/design.md, erratum 8): the policy acts every ``config.control_dt`` with the forces held.
 A ``rho`` that this period cannot keep stable is refused (``ValueError`` naming rho and the
 period); the default ``rho`` is the smallest the period holds with a two-sided gain margin of
 ``DEFAULT_GAIN_MARGIN`` (2, i.e. 6 dB), rounded up to three significant digits (0.345 at 10 ms).
@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig, grasp_matrix, make_config
+from coop_env.layout import agent_names, forces_to_actions, state_layout
 
 from . import hinf
 from .hinf import (
@@ -205,7 +206,8 @@ class PlannerPolicy:
         self.mu_f = float(config.mu_f)
         self.f_max = config.f_max
         self.action_mode = config.action_mode
-        self.agents = [f"finger_{i}" for i in range(self.n_fingers)]
+        self.agents = agent_names(self.n_fingers)
+        self._state = state_layout(self.n_fingers)
         self.last_wrench = np.zeros((self.num_envs, 3))
         self.last_result: Any = None
         self.last_forces = np.zeros((self.num_envs, self.n_fingers, 2))
@@ -236,10 +238,10 @@ class PlannerPolicy:
     def wrench(self, state: np.ndarray) -> np.ndarray:
         """The generalized force ``u_bar`` (B, 3), world frame (eq. 27), from ``state()``."""
         s = np.asarray(state, dtype=float)
-        if s.ndim != 2 or s.shape[0] != self.num_envs or s.shape[1] < 16:
-            raise ValueError(f"state must have shape ({self.num_envs}, {16 + 2 * self.n_fingers}),"
-                             f" got {s.shape}")
-        q, v, qd, dqd, ddqd = s[:, 0:3], s[:, 3:6], s[:, 6:9], s[:, 9:12], s[:, 12:15]
+        L = self._state
+        if s.ndim != 2 or s.shape[0] != self.num_envs or s.shape[1] < L.finger_forces.start:
+            raise ValueError(f"state must have shape ({self.num_envs}, {L.dim}), got {s.shape}")
+        q, v, qd, dqd, ddqd = s[:, L.pose], s[:, L.vel], s[:, L.ref_pose], s[:, L.ref_vel], s[:, L.ref_acc]
         if self.oracle:
             ff, m, inertia = self._true_friction(q, v)
             return self.controller.wrench(q, v, qd, dqd, ddqd, feedforward=ff, mass=m,
@@ -247,12 +249,12 @@ class PlannerPolicy:
         return self.controller.wrench(q, v, qd, dqd, ddqd)
 
     def act_batch(self, obs: Any, state: np.ndarray) -> np.ndarray:
-        """Actions (B, N, 2) in the env's action space from ``state()`` (B, 16 + 2N).
+        """Actions (B, N, 2) in the env's action space from ``state()`` (B, state_dim(N)).
 
         ``obs`` is accepted for interface compatibility and not read."""
         s = np.asarray(state, dtype=float)
         u = self.wrench(s)
-        G = grasp_matrix(self.W, s[:, 2])
+        G = grasp_matrix(self.W, s[:, self._state.pose][:, 2])
         mu = self.core.mu_f_true if self.oracle else self.mu_f
         finite = np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(G), axis=(1, 2))
         if not finite.all():  # a diverged env (its episode ends): push with zero force
@@ -280,7 +282,7 @@ class PlannerPolicy:
 
     def act(self, observations: dict, state: np.ndarray) -> dict:
         """Single env (``num_envs == 1``): ``{agent: action}`` from the observation dict and
-        ``state()`` (16 + 2N,)."""
+        ``state()`` (state_dim(N),)."""
         if self.num_envs != 1:
             raise ValueError(f"act() is for a single env; this policy has num_envs="
                              f"{self.num_envs}: use act_batch")
@@ -290,15 +292,9 @@ class PlannerPolicy:
 
     # ------------------------------------------------------------------ helpers
     def forces_to_actions(self, forces: np.ndarray) -> np.ndarray:
-        """Finger forces (B, N, 2) -> the env's actions: the inverse of the core's mapping
-        ``F_n = f_max (a0 + 1)/2``, ``F_t = a1 mu_f F_n`` ('normalized'), or the forces ('force')."""
-        if self.action_mode == "force":
-            return forces.copy()
-        fn, ft = forces[..., 0], forces[..., 1]
-        a0 = np.clip(2.0 * fn / self.f_max - 1.0, -1.0, 1.0)
-        den = self.mu_f * fn
-        a1 = np.where(den > 1e-12, ft / np.where(den > 1e-12, den, 1.0), 0.0)
-        return np.stack([a0, np.clip(a1, -1.0, 1.0)], axis=-1)
+        """Finger forces (B, N, 2) -> the env's actions (:func:`coop_env.layout.forces_to_actions`,
+        the inverse of the env's action mapping)."""
+        return forces_to_actions(forces, self.cfg)
 
     def _true_friction(self, q: np.ndarray, v: np.ndarray):
         """World-frame support friction wrench ``S F(v)`` at the current twist, true mass and

@@ -7,13 +7,13 @@ no termination; the ``baseline`` policy (NN-H-infinity + minimax LP) with the pa
 ``Q = 100 I6``, ``R = rho^2 I3``, for rho = 0.3, 0.1 and 0.05.
 
 Each rho runs at the longest period of (10, 5, 2, 1, 0.5, 0.2, 0.1) ms at which its sampled loop
-keeps the 6 dB gain margin the policy uses for its default rho (DESIGN.md erratum 8):
+keeps the 6 dB gain margin the policy uses for its default rho (``docs/design.md``, erratum 8):
 5 ms for 0.3, 0.5 ms for 0.1 and 0.2 ms for 0.05 (the physics step is the control period, or
 1 ms when the period is longer).
 
 Writes per rho ``rho{r}_positions.png`` (Figs. 2, 5), ``rho{r}_velocities.png`` (Figs. 3, 6),
 ``rho{r}_wrench.png`` (Figs. 4, 7), ``rho{r}_forces.png`` (Figs. 8, 9), and ``summary.json``
-(P, eigenvalues and which printed ones match, the wrench matrices, the DESIGN.md metrics,
+(P, eigenvalues and which printed ones match, the wrench matrices, the metrics of ``docs/design.md``,
 forces, coordination statistics, the sampling limits, and ``law_checks``: the right and wrong
 adaptation sign, erratum 4, and the protected and unprotected law under ``f_max = 30 N`` on the
 paper task at 10 ms with the default rho).
@@ -99,7 +99,7 @@ def simulate(rho: float, seconds: float, control_dt: float, seed: int = 0, prese
 
 
 def metrics(rec: dict[str, Any]) -> dict[str, float]:
-    """DESIGN.md metrics over the control steps (after each step), plus steady-state values."""
+    """The metrics of ``docs/design.md`` over the control steps (after each step), plus steady-state values."""
     q, qd, t = rec["q"][1:], rec["qd"][1:], rec["t"][1:]
     ep = np.hypot(q[:, 0] - qd[:, 0], q[:, 1] - qd[:, 1])
     eth = wrap_angle(q[:, 2] - qd[:, 2])
@@ -204,7 +204,7 @@ def _cplx(z) -> list[list[float]]:
 
 
 def _errata_checks(cfg) -> dict[str, Any]:
-    """Numerical checks behind DESIGN.md errata 1, 3, 6, 7 and 8."""
+    """Numerical checks behind errata 1, 3, 6, 7 and 8 of ``docs/design.md``."""
     from coop_env.geometry import PAPER_PRINTED_W
     d = hinf_design(0.3)
     nominal = d.nominal_eigenvalues
@@ -243,7 +243,7 @@ def _errata_checks(cfg) -> dict[str, Any]:
 
 
 def _law_checks(seconds: float, seed: int) -> dict[str, Any]:
-    """Erratum 4 (adaptation sign) and the anti-windup (issue 3) on the paper task at 10 ms with
+    """Erratum 4 (adaptation sign) and the anti-windup (``docs/design.md``) on the paper task at 10 ms with
     the default rho: steady errors and weight norms of the right/wrong sign and of the
     protected/unprotected law under ``f_max = 30 N``."""
     out: dict[str, Any] = {}

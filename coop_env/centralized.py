@@ -6,9 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 
-from .config import EnvConfig, make_config
+from .config import EnvConfig, keyword_table, make_config
 from .core import CoopPushCore
-from .parallel import SingleCoreView, action_box, as_real_array, observation_box
+from .layout import ACTION_DIM, obs_dim, observation_table
+from .parallel import SingleCoreView, action_box, as_real_array, env_info, observation_box
 
 __all__ = ["CoopPushCentralizedEnv"]
 
@@ -25,7 +26,8 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
 
     ## Action Space
 
-    ``Box(-1, 1, (2N,), float32)``: for finger ``i`` the pair ``(a[2i], a[2i+1])``.
+    ``Box(-1, 1, (2N,), float32)``: for finger ``i`` the pair ``(a[2i], a[2i+1])``, mapped by
+    :func:`coop_env.layout.action_to_force`.
 
     | Index | Action | Maps to | Unit |
     |-------|--------|---------|------|
@@ -37,23 +39,11 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (N (18 + N),), float32)``: the N per-finger observations concatenated
-    (finger 0 first). Each block of ``18 + N``:
+    ``Box(-inf, inf, (N obs_dim(N),), float32)``: the N per-finger observations concatenated
+    (finger 0 first), each laid out as :func:`coop_env.layout.obs_layout` (object frame, scaled
+    to order 1):
 
-    | Index | Observation | Frame | Scale |
-    |-------|-------------|-------|-------|
-    | 0-1 | position error ``q - q_d`` (x, y) | object | / 0.1 m |
-    | 2 | orientation error (wrapped) | - | / 0.5 rad |
-    | 3-4 | velocity error | object | / 0.5 m/s |
-    | 5 | angular velocity error | - | / 1 rad/s |
-    | 6-7 | reference velocity | object | / 0.5 m/s |
-    | 8 | reference angular velocity | - | / 1 rad/s |
-    | 9-10 | reference acceleration | object | / 1 m/s^2 |
-    | 11 | reference angular acceleration | - | / 1 rad/s^2 |
-    | 12-13 | ``cos theta``, ``sin theta`` | world | 1 |
-    | 14-15 | the finger's contact point ``L_i`` | object | / 0.1 m |
-    | 16-17 | the finger's inward normal ``n_i`` | object | 1 |
-    | 18 .. 18+N-1 | one-hot finger index | - | 1 |
+{obs_table}
 
     ## Rewards
 
@@ -77,29 +67,15 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
 
     ## Info
 
-    After a step: ``pos_err`` (m), ``theta_err`` (rad), ``max_normal`` (N), ``normal_forces``
-    (N,), ``tangential_forces`` (N,), ``friction_power`` (W, <= 0), ``time`` (s). Reset: empty.
+    After a step (:data:`coop_env.layout.INFO_KEYS`, the PettingZoo infos carry the same):
+    ``pos_err`` (m), ``theta_err`` (rad), ``max_normal`` (N), ``normal_forces`` (N,),
+    ``tangential_forces`` (N,), ``friction_power`` (W, <= 0), ``time`` (s). Reset: empty.
 
     ## Arguments
 
-    | Keyword | Default | Meaning |
-    |---------|---------|---------|
-    | ``task`` | ``"circle"`` | ``paper``, ``circle``, ``figure8``, ``line``, ``random``, ``hold`` |
-    | ``preset`` | ``"pressure"`` | friction randomisation: ``none``, ``paper``, ``pressure``, ``hard`` |
-    | ``f_max`` | 30.0 | largest normal force (N); ``None`` needs ``action_mode="force"`` |
-    | ``mu_f`` | 0.8 | finger friction coefficient |
-    | ``control_dt`` | 0.01 | control period (s) |
-    | ``physics_dt`` | 0.002 | physics step (s), divides ``control_dt`` |
-    | ``max_cycles`` | 500 | steps before truncation |
-    | ``body`` | paper triangle | ``{"vertices": [[x, y], ...], "density": 200.0}`` |
-    | ``contacts`` | paper contacts | ``[{"edge": i, "s": fraction}, ...]`` or points |
-    | ``reward_weights`` | see Rewards | ``{pos, theta, force, termination}`` |
-    | ``termination`` | ``"default"`` | ``{"pos": m, "theta": rad}`` or ``None`` |
-    | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` |
-    | ``action_mode`` | ``"normalized"`` | or ``"force"`` (newtons) |
-    | ``quadrature`` | 8 | friction cells per fan edge (``n_edges n^2`` cells) |
-    | ``require_force_closure`` | True | reject grasps that are not force-closure |
-    | ``render_pressure`` | False | draw the pressure distribution as a heat map |
+    The configuration keywords of :func:`coop_env.make_config` (``coop_env.config.FIELDS``):
+
+{keyword_table}
 
     ```python
     import gymnasium as gym, coop_env
@@ -121,17 +97,20 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
         n = self.n_fingers = cfg.n_fingers
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt}
         self.render_mode = cfg.render_mode
-        self.observation_space = observation_box(n * self.core.obs_dim)
+        self.observation_space = observation_box(n * obs_dim(n))
         self.action_space = action_box(cfg, n)
-        self._shape = (2 * n,)
+        self._shape = (ACTION_DIM * n,)
         self._needs_reset = True
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """New episode; ``seed`` reseeds the env's generator (``None`` continues its stream).
-        ``options`` is accepted and ignored."""
+
+        ``options``: exact friction parameters of the episode (``coop_env.core.FRICTION_OPTIONS``,
+        e.g. ``{"mu": 0.4, "mass_scale": 1.1}``), read back by ``core.friction_params()``; unknown
+        keys or bad values raise ``ValueError``."""
         super().reset(seed=seed)
-        obs = self.core.reset(seed=seed)
+        obs = self.core.reset(seed=seed, options=options)
         self._needs_reset = False
         if self._renderer is not None:
             self._renderer.reset()
@@ -144,19 +123,21 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
             raise ValueError("step() called before reset() or after the episode ended; "
                              "call reset() first")
         a = as_real_array(action, self._shape, "action")
-        obs, rew, term, _, info = self.core.step(a.reshape(1, self.n_fingers, 2))
-        terminated = bool(term[0])
-        truncated = (not terminated) and int(self.core.steps[0]) >= self.cfg.max_cycles
+        obs, rew, term, trunc, info = self.core.step(a.reshape(1, self.n_fingers, ACTION_DIM))
+        terminated, truncated = bool(term[0]), bool(trunc[0])
         self._needs_reset = terminated or truncated
-        out = {
-            "pos_err": float(info["pos_err"][0]),
-            "theta_err": float(info["theta_err"][0]),
-            "max_normal": float(info["max_normal"][0]),
-            "normal_forces": info["normal_forces"][0],
-            "tangential_forces": info["tangential_forces"][0],
-            "friction_power": float(info["friction_power"][0]),
-            "time": float(info["time"][0]),
-        }
+        out = env_info(info)
         if self.render_mode == "human":
             self.render()
         return obs.reshape(-1), float(rew[0]), terminated, truncated, out
+
+
+
+
+def _indent(table: str) -> str:
+    return "\n".join("    " + row for row in table.splitlines())
+
+
+if CoopPushCentralizedEnv.__doc__:  # the tables come from their one home (no docstrings under -OO)
+    CoopPushCentralizedEnv.__doc__ = CoopPushCentralizedEnv.__doc__.replace(
+        "{obs_table}", _indent(observation_table())).replace("{keyword_table}", _indent(keyword_table()))

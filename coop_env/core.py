@@ -7,6 +7,7 @@ views of it (the single env is B = 1).
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -14,31 +15,62 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import PressureField, polygon_quadrature
-from .presets import PRESETS
+from .layout import (
+    ACC_SCALE,
+    OBS_SHARED,
+    OMEGA_SCALE,
+    POS_SCALE,
+    STATE_BASE,
+    THETA_SCALE,
+    VEL_SCALE,
+    actions_to_forces,
+    obs_dim,
+    obs_layout,
+    state_dim,
+)
+from .presets import PRESET_REGISTRY
 from .rng import philox_keys
 from .task_kernels import (
     PARALLEL_MIN_BATCH,
+    Friction,
+    Geometry,
+    Outputs,
+    Solver,
+    State,
+    Streams,
+    TaskSpec,
+    entry_point,
+    fit_fields,
     post_parallel,
     post_serial,
-    post_subset,
     reset_parallel,
     reset_serial,
+    set_friction,
     step_parallel,
     step_serial,
 )
 
-POS_SCALE = 0.1  # m
-THETA_SCALE = 0.5  # rad
-VEL_SCALE = 0.5  # m/s
-OMEGA_SCALE = 1.0  # rad/s
-ACC_SCALE = 1.0
 FRICTION_EPS = 1e-5  # m/s, regularisation of v/|v| (creep speed below the limit ~ 0.6 eps)
 CELL_SMOOTHING = 0.3  # l = alpha sqrt(cell area)
 NEWTON_MAX_ITER = 40
 NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocity (1e-10: mm drift in 2 s)
-STATE_BASE = 16
 
-__all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE"]
+__all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE", "FRICTION_OPTIONS"]
+
+#: the friction parameters ``reset(options=...)`` sets and ``friction_params()`` reads: key -> meaning, range
+FRICTION_OPTIONS: dict[str, str] = {
+    "mu": "table (support) friction coefficient; finite, > 0",
+    "pressure_coef": "log-polynomial coefficients c (5,) of the pressure field exp(c . (x, y, x^2, xy, y^2) / "
+                     "radius) (1 + lam . r); finite, kept exactly (the field must stay positive)",
+    "pressure_centre": "centre of pressure (2,), body frame, metres; strictly inside the body, reachable by a "
+                       "positive field (without pressure_coef the drawn coefficients are weakened as needed)",
+    "force_scale": "friction force scale s_F (the paper preset's); finite, > 0",
+    "torque_scale": "friction torque scale s_T (the paper preset's); finite, > 0",
+    "mu_f_scale": "finger friction scale (true mu_f = mu_f x scale; the hard preset's); finite, > 0",
+    "mass_scale": "mass and inertia scale (the hard preset's); finite, > 0",
+}
+_SCALAR_OPTIONS = ("mu", "force_scale", "torque_scale", "mu_f_scale", "mass_scale")
+_VECTOR_OPTIONS = {"pressure_coef": 5, "pressure_centre": 2}
 
 
 class _Fields:
@@ -75,6 +107,12 @@ class CoopPushCore:
     Per-environment streams: env ``i`` reset with seed ``s`` draws from
     ``numpy.random.Philox(SeedSequence(s).spawn(B)[i])`` (``rng.py``; ``N_BLOCKS`` blocks of 4
     uniforms per episode), so env 0 of a batch matches a single env with the same seed.
+
+    The task and preset come from their registries (``trajectories.TASK_REGISTRY``,
+    ``presets.PRESET_REGISTRY``); ``reset(options=...)`` sets exact friction parameters
+    (``FRICTION_OPTIONS``, read back with :meth:`friction_params`); ``step(..., autoreset=True)``
+    resets the envs that end. The arrays (``q``, ``v``, ``mu``, ``cw``, ...) are updated in place;
+    the compiled kernels see them through named bundles (``task_kernels``).
     """
 
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, **kwargs: Any):
@@ -96,13 +134,13 @@ class CoopPushCore:
         self._inv_r = np.divide(1.0, self._r, out=np.zeros_like(self._r), where=self._r > 0.0)
         self._vx = np.ascontiguousarray(cfg.body.vertices[:, 0], dtype=float)
         self._vy = np.ascontiguousarray(cfg.body.vertices[:, 1], dtype=float)
-        self._task, self._preset = traj.TASKS.index(cfg.task), PRESETS.index(cfg.preset)
+        self._task, self._pv = traj.TASK_REGISTRY[cfg.task], PRESET_REGISTRY[cfg.preset].vector()
         #: cell-extent smoothing length l of v/|v| (physics.py), metres
         self.smoothing_length = float(CELL_SMOOTHING * np.sqrt(self.quad.areas.mean()))
         self._l2 = self.smoothing_length**2
         self.W = cfg.grasp.W.copy()  # (3, 2N)
-        self.obs_dim = 18 + N
-        self.state_dim = STATE_BASE + 2 * N
+        self.obs_dim = obs_dim(N)
+        self.state_dim = state_dim(N)
         # state
         self.q = np.zeros((B, 3))
         self.v = np.zeros((B, 3))
@@ -123,6 +161,9 @@ class CoopPushCore:
         self.mu_f_true = np.full(B, cfg.mu_f)
         self._coef = np.zeros((B, 5))
         self._lam = np.zeros((B, 2))
+        self._centre = np.zeros((B, 2))  # centre of pressure each field was fitted to
+        self._mu_f_scale = np.ones(B)
+        self._mass_scale = np.ones(B)
         #: the pressure field of each env (``fields[i]``), built on demand from its parameters
         self.fields = _Fields(self)
         self._stick = np.zeros((B, 6))
@@ -148,6 +189,53 @@ class CoopPushCore:
         self._weights = np.array([rw["pos"], rw["theta"], rw["force"], rw["termination"]])
         self._obs_scales = np.array([POS_SCALE, THETA_SCALE, VEL_SCALE, OMEGA_SCALE, ACC_SCALE])
         self._qd, self._dqd, self._ddqd = np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3))
+        # the kernels' bundles (task_kernels): views of the arrays above, updated in place
+        self._geo = Geometry(self._rx, self._ry, self._rx32, self._ry32, self._r, self._inv_r, self.quad.areas,
+                             self._vx, self._vy, float(cfg.body.radius), self._radius, self.W, self._Lobs,
+                             float(cfg.body.mass), float(cfg.body.inertia), float(cfg.mu_f))
+        self._entries: dict[Any, Any] = {}
+        self._bundle()
+
+    @property
+    def cfg(self) -> EnvConfig:
+        """The configuration; replacing it (e.g. ``dataclasses.replace(core.cfg, max_cycles=...)``)
+        updates the episode length, periods and step sizes the kernels use."""
+        return self._cfg
+
+    @cfg.setter
+    def cfg(self, cfg: EnvConfig) -> None:
+        self._cfg = cfg
+        if hasattr(self, "_state"):
+            self._bundle()
+
+    def _call(self, kernel: Any, *args: Any) -> None:
+        """Run a compiled kernel on the core's bundles through its cached entry point."""
+        if sys.getprofile() is not None:  # profiled: the dispatcher reports the kernel's source line
+            kernel(*args)
+            return
+        ep = self._entries.get(kernel)
+        if ep is None:
+            ep = self._entries[kernel] = entry_point(kernel, args)
+        ep(*args)
+
+    def _bundle(self) -> None:
+        cfg = self.cfg
+        self._spec = TaskSpec(self._f_max, float(cfg.control_dt), int(cfg.max_cycles), self._use_term, self._term[0],
+                              self._term[1], self._weights, float(cfg.force_scale), self._obs_scales)
+        self._state = State(self.q, self.v, self.t, self.steps, self.params, self.forces, self.done)
+        self._fr = Friction(self.mass, self.inertia, self.mu, self.mu_f_true, self.sF, self.sT, self._mu_f_scale,
+                            self._mass_scale, self.cw, self._cw32, self._coef, self._lam, self._centre, self._stick)
+        self._solver = Solver(float(cfg.physics_dt), int(cfg.n_substeps), self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER,
+                              NEWTON_TOL, self._newton_cache)
+
+    def _outputs(self, n: int, obs: np.ndarray | None = None) -> Outputs:
+        """Fresh result arrays for a kernel call over ``n`` envs (``obs`` to write into)."""
+        N = self.n_fingers
+        if obs is None:
+            obs = np.empty((n, N, self.obs_dim), dtype=np.float32)
+        return Outputs(np.empty((n, 3)), obs, np.empty(n), np.empty(n, dtype=np.bool_),
+                       np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n), np.empty(n), self._qd, self._dqd,
+                       self._ddqd, self.friction, self.friction_power, self.newton_iters)
 
     # ------------------------------------------------------------------ seeding and reset
     def seed(self, seed: int | None) -> None:
@@ -170,12 +258,16 @@ class CoopPushCore:
             self._rng_keys[i] = philox_keys(np.random.SeedSequence(None if s is None else int(s)).spawn(1))[0]
             self._rng_ctr[i] = 0
 
-    def reset(self, seed: int | None = None, env_ids: Any = None) -> np.ndarray:
+    def reset(self, seed: int | None = None, env_ids: Any = None, options: dict[str, Any] | None = None
+              ) -> np.ndarray:
         """Reset ``env_ids`` (default all; indices or a boolean mask); ``seed`` reseeds all
         generators first. Returns the observations (B, N, obs_dim) of all environments (after a
-        partial reset, the rows of the other envs are those their last step returned)."""
-        if seed is not None:
-            self.seed(seed)
+        partial reset, the rows of the other envs are those their last step returned).
+
+        ``options``: exact friction parameters of the envs being reset (keys ``FRICTION_OPTIONS``;
+        each a scalar/one vector for all of them or one row per env), set after the usual draw,
+        which is otherwise unchanged (the same streams). Bad options raise ``ValueError`` before
+        anything changes. :meth:`friction_params` reads them back."""
         if env_ids is None:
             ids = np.arange(self.num_envs)
         else:
@@ -185,33 +277,115 @@ class CoopPushCore:
             if ids.dtype.kind not in "iu" or (ids.size and (ids.min() < 0 or ids.max() >= self.num_envs)):
                 raise ValueError(f"env_ids must be indices in [0, {self.num_envs}), got {env_ids!r}")
         n = len(ids)
+        opts = self._friction_options(options, n)
+        if seed is not None:
+            self.seed(seed)
         if n == 0:
             return self.observations()
         self._has_reset = True
-        cfg = self.cfg
         ids = ids.astype(np.int64)
         bad = np.zeros(self.num_envs, dtype=np.bool_)
-        (reset_parallel if n >= PARALLEL_MIN_BATCH else reset_serial)(
-            ids, self._rng_keys, self._rng_ctr, self._task, self._preset, float(cfg.body.radius),
-            self._rx, self._ry, self._r, self._inv_r, self.quad.areas, self._vx, self._vy,
-            float(cfg.body.mass), float(cfg.body.inertia), float(cfg.mu_f), self.q, self.v, self.t,
-            self.steps, self.params, self.forces, self.done, self.mass, self.inertia, self.mu, self.cw,
-            self._cw32, self.sF, self.sT, self.mu_f_true, self._coef, self._lam, self._newton_cache,
-            self._stick, bad)
+        u_traj = np.empty((n, traj.N_DRAWS))
+        self._call(reset_parallel if n >= PARALLEL_MIN_BATCH else reset_serial,
+            ids, Streams(self._rng_keys, self._rng_ctr), self._pv, self._geo, self._state, self._fr, self._solver,
+            u_traj, bad)
+        traj.sample_batch(self._task, ids, u_traj, self.params, self.q)
+        if opts:
+            self._set_friction(ids, opts, bad)
         if bad.any():
             raise RuntimeError(f"pressure draw of envs {np.flatnonzero(bad).tolist()} is not non-negative")
         if self._last_obs is not None and n < self.num_envs // 4:
             # partial reset: the other rows are those the last step returned
             obs = self._last_obs.copy()
-            d1, b1 = np.empty(self.num_envs), np.empty(self.num_envs, dtype=np.bool_)
-            post_subset(ids, self.q, self.v, self.forces, self.params, self.t,
-                        self.steps, cfg.max_cycles, self._use_term, self._term[0], self._term[1],
-                        self._weights, cfg.force_scale, self._obs_scales, self._Lobs, obs, d1, b1,
-                        b1, d1, d1, d1, self._qd, self._dqd, self._ddqd)
+            self._call(post_parallel if n >= 1024 else post_serial, ids, self._state, self._geo, self._spec,
+                       self._outputs(self.num_envs, obs))
         else:
             obs = self.observations()
         self._last_obs = obs
         return obs
+
+    # ------------------------------------------------------------------ friction parameters
+    def friction_params(self, env_ids: Any = None) -> dict[str, np.ndarray]:
+        """The hidden friction of envs ``env_ids`` (default all), one row per env, keys
+        ``FRICTION_OPTIONS``: ``reset(env_ids=ids, options=core.friction_params(ids))`` gives the
+        same friction again."""
+        ids = np.arange(self.num_envs) if env_ids is None else np.atleast_1d(np.asarray(env_ids))
+        if ids.dtype == np.bool_:
+            ids = np.flatnonzero(ids)
+        return {"mu": self.mu[ids].copy(), "pressure_coef": self._coef[ids].copy(),
+                "pressure_centre": self._centre[ids].copy(), "force_scale": self.sF[ids].copy(),
+                "torque_scale": self.sT[ids].copy(), "mu_f_scale": self._mu_f_scale[ids].copy(),
+                "mass_scale": self._mass_scale[ids].copy()}
+
+    def _friction_options(self, options: Any, n: int) -> dict[str, np.ndarray]:
+        """Validated ``reset`` options as float arrays with one row per env being reset."""
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict with keys from {sorted(FRICTION_OPTIONS)} or None, "
+                             f"got {type(options).__name__}")
+        unknown = set(options) - set(FRICTION_OPTIONS)
+        if unknown:
+            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; allowed keys are "
+                             f"{sorted(FRICTION_OPTIONS)}")
+        out = {}
+        for key, val in options.items():
+            width = _VECTOR_OPTIONS.get(key)
+            try:
+                a = np.array(val, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"options[{key!r}] must be numbers: {FRICTION_OPTIONS[key]}; got {val!r}") from None
+            shapes = [(), (n,)] if width is None else [(width,), (n, width)]
+            if a.shape not in shapes:
+                raise ValueError(f"options[{key!r}] must have shape {' or '.join(map(str, shapes))} "
+                                 f"(one row per env being reset), got {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"options[{key!r}] must be finite: {FRICTION_OPTIONS[key]}; got {val!r}")
+            if width is None and (a <= 0).any():
+                raise ValueError(f"options[{key!r}] must be > 0: {FRICTION_OPTIONS[key]}; got {val!r}")
+            out[key] = np.ascontiguousarray(np.broadcast_to(a, (n,) if width is None else (n, width)))
+        if "pressure_centre" in out:
+            c = out["pressure_centre"]
+            vx, vy = self._vx, self._vy
+            ex, ey = np.roll(vx, -1) - vx, np.roll(vy, -1) - vy
+            side = ex[None] * (c[:, 1:2] - vy[None]) - ey[None] * (c[:, 0:1] - vx[None])  # (n, edges)
+            orient = np.sign(np.sum(vx * np.roll(vy, -1) - np.roll(vx, -1) * vy))
+            inside = (side * orient > 0).all(axis=1)
+            if not inside.all():
+                raise ValueError(f"options['pressure_centre'] must lie strictly inside the body (vertices "
+                                 f"{np.round(self.cfg.body.vertices, 4).tolist()} m); got "
+                                 f"{c[~inside][0].tolist()}")
+        if "pressure_coef" in out or "pressure_centre" in out:
+            # reachability, checked before anything changes: as given, or uniform-tilted when the
+            # drawn coefficients may be weakened
+            coef = out.get("pressure_coef", np.zeros((n, 5)))
+            centre = out.get("pressure_centre", np.zeros((n, 2)))
+            att = self._fit(coef, centre, np.full(n, True))[0]
+            if (att < 0).any():
+                j = int(np.flatnonzero(att < 0)[0])
+                raise ValueError(f"options: no positive pressure field has coefficients {coef[j].tolist()} "
+                                 f"and centre of pressure {centre[j].tolist()} (move the centre towards the "
+                                 f"centroid or weaken pressure_coef)")
+        return out
+
+    def _fit(self, coef: np.ndarray, centre: np.ndarray, exact: np.ndarray):
+        n, K = coef.shape[0], self.quad.n_cells
+        out_coef, out_lam, loads = np.empty((n, 5)), np.empty((n, 2)), np.empty((n, K))
+        att = fit_fields(np.ascontiguousarray(coef), np.ascontiguousarray(centre), exact, self._geo, out_coef,
+                         out_lam, loads)
+        return att, out_coef, out_lam, loads
+
+    def _set_friction(self, ids: np.ndarray, opts: dict[str, np.ndarray], bad: np.ndarray) -> None:
+        """Override the drawn friction of ``ids`` with the validated ``opts``."""
+        cur = self.friction_params(ids)
+        cur.update(opts)
+        exact = np.full(len(ids), "pressure_coef" in opts or "pressure_centre" not in opts)
+        att, coef, lam, loads = self._fit(cur["pressure_coef"], cur["pressure_centre"], exact)
+        if (att < 0).any():
+            raise RuntimeError(f"no positive pressure field for envs {ids[att < 0].tolist()}")
+        vals = np.stack([cur["mu"], cur["force_scale"], cur["torque_scale"], cur["mu_f_scale"],
+                         cur["mass_scale"], cur["pressure_centre"][:, 0], cur["pressure_centre"][:, 1]], axis=1)
+        set_friction(ids, vals, loads, coef, lam, self._geo, self._fr, bad)
 
     # ------------------------------------------------------------------ stepping
     def action_to_forces(self, actions: np.ndarray) -> np.ndarray:
@@ -220,33 +394,61 @@ class CoopPushCore:
         ``a0`` in [-1, 1] maps to ``F_n = F_max (a0 + 1) / 2``; ``a1`` to
         ``F_t = a1 mu_f F_n`` (nominal ``mu_f``). Out-of-range values are clipped. With
         ``action_mode='force'`` the actions are forces: ``F_n`` clipped to [0, F_max]."""
-        a = np.asarray(actions, dtype=float)
-        if self.cfg.action_mode == "normalized":
-            a = np.clip(a, -1.0, 1.0)
-            fn = self.cfg.f_max * 0.5 * (a[..., 0] + 1.0)
-            ft = a[..., 1] * self.cfg.mu_f * fn
-        else:
-            hi = np.inf if self.cfg.f_max is None else self.cfg.f_max
-            fn = np.clip(a[..., 0], 0.0, hi)
-            ft = a[..., 1]
-        return np.stack([fn, ft], axis=-1)
+        return actions_to_forces(actions, self.cfg)
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    def step(self, actions: np.ndarray, autoreset: bool = False
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance every environment one control period under ``actions`` (B, N, 2).
 
-        Environments already done are stepped too (callers reset them); see ``done``.
-        Returns ``obs (B, N, obs_dim), reward (B,), terminated (B,), truncated (B,), info``.
+        Returns ``obs (B, N, obs_dim), reward (B,), terminated (B,), truncated (B,), info``;
+        ``truncated = (steps >= max_cycles) & ~terminated`` (views use it as is). Environments
+        already done are stepped too unless reset; ``autoreset=True`` resets those that end in this
+        step right after it (same-step autoreset, :meth:`reset_done`): their rows of ``obs`` are the
+        new episodes' first observations, reward, flags and metrics stay those of the ending step,
+        and ``info`` gains ``reset_ids`` and their last ``final_obs`` and ``final_state``.
         """
-        a = self._check_actions(actions)
-        return self._advance(a, self.cfg.action_mode == "normalized")
+        a = self._check_actions(actions, autoreset)
+        return self._finish(self._advance(a, self.cfg.action_mode == "normalized"), autoreset)
 
-    def step_forces(self, forces: np.ndarray):
+    def step_forces(self, forces: np.ndarray, autoreset: bool = False):
         """Like :meth:`step` with finger forces ``(F_n, F_t)`` (B, N, 2) in newtons; ``F_n`` is
         clipped to [0, F_max] and ``F_t`` to the true friction cone ``|F_t| <= mu_f F_n`` (the
         finger slips beyond it)."""
-        return self._advance(self._check_actions(forces), False)
+        return self._finish(self._advance(self._check_actions(forces, autoreset), False), autoreset)
 
-    def _check_actions(self, actions: np.ndarray) -> np.ndarray:
+    def reset_done(self, obs: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reset the envs that are done (``done``: terminated or truncated in their last step).
+
+        Returns the observations (B, N, obs_dim) (``obs``, default the last ones returned, with the
+        reset rows replaced) and ``{"reset_ids": (n,) int64, "final_obs": (n, N, obs_dim),
+        "final_state": (n, state_dim)}``: the reset envs' last observations and states."""
+        ids = np.flatnonzero(self.done)
+        last = self._last_obs if obs is None else obs
+        if last is None:
+            raise ValueError("reset_done() called before reset(); call reset() first")
+        final = {"reset_ids": ids, "final_obs": last[ids].copy(),
+                 "final_state": self.state(ids)}
+        if not ids.size:
+            return last, final
+        fresh = last is self._last_obs
+        new = self.reset(env_ids=ids)  # rows of the other envs: the last observations
+        if fresh:
+            return new, final
+        out = last.copy()
+        out[ids] = new[ids]
+        return out, final
+
+    def _finish(self, result: tuple, autoreset: bool) -> tuple:
+        if not autoreset:
+            return result
+        obs, reward, terminated, truncated, info = result
+        obs, final = self.reset_done(obs)
+        info.update(final)
+        return obs, reward, terminated, truncated, info
+
+    def _check_actions(self, actions: np.ndarray, autoreset: bool = False) -> np.ndarray:
+        if not isinstance(autoreset, (bool, np.bool_)):
+            raise ValueError(f"autoreset must be True or False, got {autoreset!r}")
         a = np.asarray(actions)
         if a.shape != self._action_shape:
             raise ValueError(f"actions must have shape {self._action_shape}, got {a.shape}")
@@ -260,23 +462,13 @@ class CoopPushCore:
     def _advance(self, a: np.ndarray, normalized: bool):
         if not self._has_reset:
             raise ValueError("CoopPushCore.step() called before reset(); call reset() first")
-        cfg, B = self.cfg, self.num_envs
-        par = B >= PARALLEL_MIN_BATCH
-        forces = np.empty((B, self.n_fingers, 2))
-        fb = np.empty((B, 3))
-        obs = np.empty((B, self.n_fingers, self.obs_dim), dtype=np.float32)
-        reward, ep, eth, maxfn = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
-        terminated, truncated = np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
-        (step_parallel if par else step_serial)(
-            a, normalized, self._f_max, cfg.mu_f, self.mu_f_true, self.W, forces, fb, self.q, self.v,
-            self.mass, self.inertia, self._rx32, self._ry32, self._radius, self._cw32, self.sF, self.sT,
-            self._stick, self._newton_cache, cfg.physics_dt, cfg.n_substeps, self._l2, FRICTION_EPS**2,
-            NEWTON_MAX_ITER, NEWTON_TOL, self.friction, self.friction_power, self.newton_iters,
-            cfg.control_dt, self.params, self.t, self.steps, cfg.max_cycles, self._use_term,
-            self._term[0], self._term[1], self._weights, cfg.force_scale, self._obs_scales, self._Lobs,
-            obs, reward, terminated, truncated, ep, eth, maxfn, self._qd, self._dqd, self._ddqd)
-        self.forces = forces
-        self.done = terminated | truncated
+        B = self.num_envs
+        out = self._outputs(B)
+        self._call(step_parallel if B >= PARALLEL_MIN_BATCH else step_serial,
+            a, normalized, self._state, self._fr, self._geo, self._solver, self._spec, out)
+        obs, reward, terminated, truncated = out.obs, out.reward, out.terminated, out.truncated
+        ep, eth, maxfn, forces = out.ep, out.eth, out.maxfn, self.forces
+        np.logical_or(terminated, truncated, out=self.done)
         self._last_obs = obs
         info = {
             "pos_err": ep,
@@ -317,7 +509,7 @@ class CoopPushCore:
         reward = (w["pos"] * np.exp(-ep / 0.05) + w["theta"] * np.exp(-np.abs(eth) / 0.2)
                   - w["force"] * max_fn / cfg.force_scale - w["termination"] * terminated)
         truncated = (self.steps >= cfg.max_cycles) & ~terminated
-        self.done = terminated | truncated
+        self.done[:] = terminated | truncated
         info = {
             "pos_err": ep,
             "theta_err": eth,
@@ -331,20 +523,16 @@ class CoopPushCore:
 
     def observations(self) -> np.ndarray:
         """Per-agent observations (B, N, obs_dim) of the current state (compiled path)."""
-        cfg, B = self.cfg, self.num_envs
-        obs = np.empty((B, self.n_fingers, self.obs_dim), dtype=np.float32)
-        d = np.empty(B)
-        bd = np.empty(B, dtype=np.bool_)
-        (post_parallel if B >= PARALLEL_MIN_BATCH else post_serial)(
-            self.q, self.v, self.forces, self.params, self.t, self.steps, cfg.max_cycles,
-            self._use_term, self._term[0], self._term[1], self._weights, cfg.force_scale,
-            self._obs_scales, self._Lobs, obs, d, bd, bd, d, d, d, self._qd, self._dqd, self._ddqd)
+        B = self.num_envs
+        out = self._outputs(B)
+        self._call(post_parallel if B >= PARALLEL_MIN_BATCH else post_serial, np.arange(B), self._state, self._geo,
+                   self._spec, out)
+        obs = out.obs
         return obs
 
     def _observations(self, qd, dqd, ddqd) -> np.ndarray:
-        """Per-agent observations (B, N, 18 + N), object frame, scaled to order 1:
-        ``[e_p (2)/0.1, e_theta/0.5, e_v (2)/0.5, e_w/1, v_d (2)/0.5, w_d, a_d (2), alpha_d,
-        cos theta, sin theta, L_i (2)/0.1, n_i (2), one-hot agent index (N)]``."""
+        """Per-agent observations (B, N, obs_dim), object frame, scaled to order 1, laid out as
+        :func:`coop_env.layout.obs_layout` (numpy reference of the compiled path)."""
         B, N = self.num_envs, self.n_fingers
         th = self.q[:, 2]
         c, s = np.cos(th), np.sin(th)
@@ -361,31 +549,38 @@ class CoopPushCore:
             evx / VEL_SCALE, evy / VEL_SCALE, (self.v[:, 2] - dqd[:, 2]) / OMEGA_SCALE,
             vdx / VEL_SCALE, vdy / VEL_SCALE, dqd[:, 2] / OMEGA_SCALE,
             adx / ACC_SCALE, ady / ACC_SCALE, ddqd[:, 2] / ACC_SCALE, c, s,
-        ], axis=1)  # (B, 14)
+        ], axis=1)  # (B, OBS_SHARED): pos_err ... heading
+        L = obs_layout(N)
         obs = np.empty((B, N, self.obs_dim), dtype=np.float32)
-        obs[:, :, :14] = shared[:, None, :]
-        obs[:, :, 14:18] = self._Lobs[None]
-        obs[:, :, 18:] = self._onehot[None]
+        obs[:, :, :OBS_SHARED] = shared[:, None, :]
+        obs[:, :, L.span("contact", "normal")] = self._Lobs[None]
+        obs[:, :, L.agent_id] = self._onehot[None]
         return obs
 
-    def state(self) -> np.ndarray:
-        """Global state (B, 16 + 2N), world frame: ``X, Y, theta, Xdot, Ydot, thetadot``, the
+    def state(self, env_ids: Any = None) -> np.ndarray:
+        """Global state (B, state_dim), world frame: ``X, Y, theta, Xdot, Ydot, thetadot``, the
         reference's pose, velocity and acceleration (9), time, then the last finger forces
-        ``F_1n, F_1t, ..., F_Nn, F_Nt``. Holds nothing of the hidden friction."""
-        qd, dqd, ddqd = self.reference()
-        return np.concatenate([self.q, self.v, qd, dqd, ddqd, self.t[:, None],
-                               self.forces.reshape(self.num_envs, -1)], axis=1).astype(np.float32)
+        ``F_1n, F_1t, ..., F_Nn, F_Nt``. Holds nothing of the hidden friction. ``env_ids``: just
+        those rows."""
+        if env_ids is None:
+            q, v, t, params, forces = self.q, self.v, self.t, self.params, self.forces
+        else:
+            q, v, t, params, forces = (x[env_ids] for x in (self.q, self.v, self.t, self.params, self.forces))
+        qd, dqd, ddqd = traj.evaluate(params, t)
+        return np.concatenate([q, v, qd, dqd, ddqd, t[:, None], forces.reshape(len(t), 2 * self.n_fingers)],
+                              axis=1).astype(np.float32)
 
     # ------------------------------------------------------------------ snapshot
     _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
                     "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache",
-                    "_cw32", "_coef", "_lam")
+                    "_cw32", "_coef", "_lam", "_centre", "_mu_f_scale", "_mass_scale")
 
     def get_snapshot(self) -> dict[str, Any]:
         return {k: getattr(self, k).copy() for k in self._STATE_ATTRS}
 
     def set_snapshot(self, snap: dict[str, Any]) -> None:
         for k in self._STATE_ATTRS:
-            setattr(self, k, snap[k].copy())
+            if k in snap:  # (snapshots taken before the centre and scales were kept lack them)
+                getattr(self, k)[...] = snap[k]
         self._last_obs = None
         self._has_reset = True

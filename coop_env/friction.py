@@ -1,4 +1,4 @@
-"""Support friction from a pressure distribution over quadrature cells (paper eq. 1; DESIGN.md).
+"""Support friction from a pressure distribution over quadrature cells (paper eq. 1; docs/design.md, "Model").
 
 ``F = -mu sum_k p_k v_k/|v_k|``, ``T = -mu sum_k p_k (r_k x v_k)/|v_k|`` with ``v_k = v + w x r_k``
 at cell centres ``r_k`` and weights ``p_k`` (sum = m g). Cells come from a fan triangulation of the
@@ -25,6 +25,8 @@ __all__ = [
     "PressureField",
     "polygon_quadrature",
     "fit_pressure",
+    "fit_field",
+    "uniform_loads",
     "cell_weights",
     "friction_wrench",
     "max_friction_torque",
@@ -115,30 +117,41 @@ def _tilt(g, centre, px, py, areas, vx, vy, lam):
 
 
 @njit(cache=True, error_model="numpy")
-def fit_pressure(coef, centre, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
-    """Fit one random field: tilt ``exp(c . phi)`` (``c = coef``) by ``(1 + lam . r)`` so its
-    centre of pressure is at ``centre``; if that is not positive everywhere, weaken ``c`` (x 0.7)
-    and every 10 attempts move the centre halfway to the centroid; uniform pressure if 40 attempts
-    fail. Writes the final coefficients, ``lam`` and the normalised cell loads (sum 1) on the cells
-    ``px, py, areas`` of the polygon with vertices ``vx, vy``; ``scale`` is the polygon's radius."""
+def uniform_loads(areas, out_loads):
+    """Normalised cell loads (sum 1) of uniform pressure: the cell areas over their sum."""
+    tot = areas.sum()
+    for k in range(areas.shape[0]):
+        out_loads[k] = areas[k] / tot
+
+
+@njit(cache=True, error_model="numpy")
+def fit_field(coef, centre, polygon, out_coef, out_lam, out_loads, max_attempts, move_centre):
+    """Fit one field ``exp(c . phi) (1 + lam . r)``: tilt ``exp(c . phi)`` (``c = coef``) by
+    ``(1 + lam . r)`` so its centre of pressure is at ``centre``; if that is not positive everywhere,
+    weaken ``c`` (x 0.7) and, with ``move_centre``, every 10 attempts move the centre halfway to the
+    centroid; uniform pressure if ``max_attempts`` attempts fail. ``polygon = (scale, px, py, areas,
+    vx, vy)``: its radius, cells and vertices. Writes the final coefficients, ``lam`` and the
+    normalised cell loads (sum 1) on the cells. Returns the successful attempt (0: the field as
+    given; the centre was halved ``attempt // 10`` times if moved), -1 if none was."""
+    scale, px, py, areas, vx, vy = polygon
     K = px.shape[0]
     c = coef.copy()
     cen = centre.copy()
     g = np.empty(K)
     lam = np.zeros(2)
-    ok = False
-    for attempt in range(40):
+    found = -1
+    for attempt in range(max_attempts):
         if attempt > 0:
             c *= 0.7
-            if attempt % 10 == 0:
+            if move_centre and attempt % 10 == 0:
                 cen *= 0.5  # an offset the polygon cannot carry positively: move it in
         for k in range(K):
             x, y = px[k] / scale, py[k] / scale
             g[k] = math.exp(x * (c[0] + c[2] * x + c[3] * y) + y * (c[1] + c[4] * y))
         if _tilt(g, cen, px, py, areas, vx, vy, lam):
-            ok = True
+            found = attempt
             break
-    if not ok:
+    if found < 0:
         c[:] = 0.0
         lam[:] = 0.0
         g[:] = 1.0
@@ -151,6 +164,14 @@ def fit_pressure(coef, centre, scale, px, py, areas, vx, vy, out_coef, out_lam, 
         out_loads[k] /= tot
     out_coef[:] = c
     out_lam[:] = lam
+    return found
+
+
+@njit(cache=True, error_model="numpy")
+def fit_pressure(coef, centre, scale, px, py, areas, vx, vy, out_coef, out_lam, out_loads):
+    """:func:`fit_field` as the random presets draw it: up to 40 attempts, the centre moved in
+    every 10 (uniform pressure if all fail); returns the successful attempt or -1."""
+    return fit_field(coef, centre, (scale, px, py, areas, vx, vy), out_coef, out_lam, out_loads, 40, True)
 
 
 def friction_wrench(

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog
 
+from .layout import cone_edges
+
 __all__ = [
     "Body",
     "Grasp",
@@ -177,21 +179,11 @@ def grasp_matrix(W: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return G
 
 
-def _cone_edges(W: np.ndarray, mu_f: float) -> np.ndarray:
-    """Primitive wrenches of the linearised friction cones: ``W_i (1, +-mu_f)``, (3, 2N)."""
-    n = W.shape[1] // 2
-    out = []
-    for i in range(n):
-        wn, wt = W[:, 2 * i], W[:, 2 * i + 1]
-        out += [wn + mu_f * wt, wn - mu_f * wt]
-    return np.stack(out, axis=1)
-
-
 def force_closure_margin(W: np.ndarray, mu_f: float) -> float:
     """Largest ``t`` with ``sum_j lam_j w_j = 0``, ``lam_j >= t``, ``sum lam = 1`` over the cone
     edges ``w_j``; positive (with rank 3) iff the origin is interior to their convex hull, i.e. the
     grasp is force-closure."""
-    E = _cone_edges(np.asarray(W, float), mu_f)
+    E = cone_edges(W, mu_f)  # the primitive wrenches W_i (1, +-mu_f), (3, 2N)
     k = E.shape[1]
     if np.linalg.matrix_rank(E, tol=1e-9) < 3:
         return 0.0
@@ -234,7 +226,7 @@ def paper_contacts() -> list[dict[str, float]]:
     """The paper's contacts (eq. 39) as edge fractions on :func:`paper_triangle`: finger 1 on AC
     (edge 2, C->A, s = 1/3), finger 2 on BC (edge 1, s = 2/3), finger 3 on AB (edge 0, at
     x = -0.04). Fingers 1 and 2 sit where the edge normal passes through the centroid, which the
-    printed L1 and L2 round to; L2's y is read as 0.0289 and L3 projected onto AB (DESIGN.md
+    printed L1 and L2 round to; L2's y is read as 0.0289 and L3 projected onto AB (docs/design.md,
     errata 1-2)."""
     body = paper_triangle()
     a, b = body.edge(0)

@@ -6,7 +6,9 @@ single env is the batch of one, not a second physics path).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import warnings
 from typing import Any
 
 import numpy as np
@@ -16,7 +18,8 @@ from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from .config import EnvConfig, make_config
-from .core import STATE_BASE, CoopPushCore
+from .core import FRICTION_OPTIONS, CoopPushCore
+from .layout import ACTION_DIM, AGENT_INFO_KEYS, INFO_KEYS, agent_names, obs_dim, state_dim
 
 __all__ = [
     "CoopPushParallelEnv",
@@ -26,6 +29,7 @@ __all__ = [
     "action_box",
     "observation_box",
     "as_real_array",
+    "env_info",
 ]
 
 #: numpy dtype kinds accepted as actions: signed/unsigned integers and floats (real numbers)
@@ -40,7 +44,7 @@ def action_box(cfg: EnvConfig, n: int = 1) -> spaces.Box:
     ``(F_n, F_t)`` in newtons, ``F_n`` in ``[0, F_max]`` (``inf`` if unbounded), ``F_t`` unbounded
     (clipped to the friction cone ``|F_t| <= mu_f F_n`` by the simulator)."""
     if cfg.action_mode == "normalized":
-        return spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
+        return spaces.Box(-1.0, 1.0, (ACTION_DIM * n,), np.float32)
     hi = np.inf if cfg.f_max is None else cfg.f_max
     low = np.tile(np.array([0.0, -np.inf], np.float32), n)
     high = np.tile(np.array([hi, np.inf], np.float32), n)
@@ -49,6 +53,29 @@ def action_box(cfg: EnvConfig, n: int = 1) -> spaces.Box:
 
 def observation_box(dim: int) -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+
+
+def env_info(info: dict[str, np.ndarray], b: int = 0) -> dict[str, Any]:
+    """Env ``b``'s entries of the core's step info (:data:`coop_env.layout.INFO_KEYS`): floats
+    for the per-env scalars, the (N,) rows for the per-finger arrays."""
+    out: dict[str, Any] = {}
+    for k in INFO_KEYS:
+        v = info[k]
+        out[k] = float(v[b]) if v.ndim == 1 else v[b]
+    return out
+
+
+def _known_options(options: Any) -> dict[str, Any] | None:
+    """The friction keys of PettingZoo ``reset`` options; other keys are ignored with a warning."""
+    if options is None:
+        return None
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = [k for k in options if k not in FRICTION_OPTIONS]
+    if unknown:
+        warnings.warn(f"reset options {unknown} are not used (ignored); the env reads "
+                      f"{sorted(FRICTION_OPTIONS)}", UserWarning, stacklevel=3)
+    return {k: v for k, v in options.items() if k in FRICTION_OPTIONS} or None
 
 
 def as_real_array(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
@@ -81,7 +108,7 @@ class SingleCoreView:
     _render_hint = "the constructor"
 
     def state(self) -> np.ndarray:
-        """Global state (16 + 2N,), world frame, see :meth:`CoopPushCore.state`."""
+        """Global state ``(state_dim(N),)``, world frame (:func:`coop_env.layout.state_layout`)."""
         return self.core.state()[0]
 
     def render(self) -> np.ndarray | None:
@@ -114,15 +141,14 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     | --- | --- |
     | Agents | ``finger_i``, i < N (3 by default) |
     | Action (per agent) | ``Box(-1, 1, (2,), float32)``; ``action_mode='force'``: ``(F_n, F_t)`` N |
-    | Observation (per agent) | ``Box(-inf, inf, (18 + N,), float32)``, object frame, order 1 |
-    | State | ``Box(-inf, inf, (16 + 2N,), float32)``, world frame (``state()``) |
+    | Observation (per agent) | ``Box(-inf, inf, (obs_dim(N),), float32)``, object frame, order 1 |
+    | State | ``Box(-inf, inf, (state_dim(N),), float32)``, world frame (``state()``) |
     | Import | ``coop_env.parallel_env(**config)``, ``coop_env.env(**config)`` (AEC) |
 
-    Observation of agent i (:meth:`CoopPushCore._observations`): pose error ``e_p/0.1`` (2),
-    ``e_theta/0.5``, velocity error ``e_v/0.5`` (2), ``e_omega``, reference velocity ``v_d/0.5``
-    (2), ``omega_d``, reference acceleration (3), ``cos theta``, ``sin theta``, contact point
-    ``L_i/0.1`` (2), normal ``n_i`` (2), one-hot agent index (N). Translations are in the object
-    frame.
+    Observation of agent i and the state: named slices of :func:`coop_env.layout.obs_layout` and
+    :func:`coop_env.layout.state_layout` (the table of entries and scales is
+    :func:`coop_env.layout.observation_table`): pose, velocity and reference errors in the object
+    frame, ``cos theta``, ``sin theta``, the agent's contact point and normal, its one-hot index.
 
     Reward (every agent): ``w_pos exp(-|e_p|/0.05) + w_theta exp(-|e_theta|/0.2)
     - w_force max_i F_in / F_scale - w_termination [terminated]``.
@@ -131,9 +157,10 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     0.5 m, 1.5 rad; never for ``task='paper'`` or ``termination=None``) or the state is not
     finite; *truncated* after ``max_cycles`` control steps. Then ``agents`` becomes empty.
 
-    ``infos[agent]`` after a step: ``pos_err`` (m), ``theta_err`` (rad), ``max_normal`` (N),
-    ``normal_force`` and ``tangential_force`` of that agent (N), ``normal_forces`` (N,) of all
-    agents, ``time`` (s). Reset infos are empty dicts.
+    ``infos[agent]`` after a step: the Gymnasium view's keys (:data:`coop_env.layout.INFO_KEYS`:
+    ``pos_err`` (m), ``theta_err`` (rad), ``max_normal`` (N), ``normal_forces`` and
+    ``tangential_forces`` (N,) of all agents, ``friction_power`` (W), ``time`` (s)) plus
+    ``normal_force`` and ``tangential_force`` of that agent (N). Reset infos are empty dicts.
 
     Arguments: the configuration keywords of :func:`coop_env.make_config` (``task``, ``preset``,
     ``f_max``, ``mu_f``, ``control_dt``, ``physics_dt``, ``max_cycles``, ``body``, ``contacts``,
@@ -161,18 +188,27 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         self.n_fingers = n = cfg.n_fingers
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt}
         self.render_mode = cfg.render_mode
-        self.possible_agents = [f"finger_{i}" for i in range(n)]
+        self.possible_agents = agent_names(n)
         self.agents: list[str] = []
-        #: truncation horizon; PettingZoo's tests set it as an attribute
-        self.max_cycles = cfg.max_cycles
-        self.state_space = observation_box(STATE_BASE + 2 * n)
+        self.state_space = observation_box(state_dim(n))
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._act = np.zeros((1, n, 2))
+        self._act = np.zeros((1, n, ACTION_DIM))
         self._normalized = self.core.cfg.action_mode == "normalized"
         self._renderer = None
         self._has_reset = False
         self.observation_spaces = {a: self.observation_space(a) for a in self.possible_agents}
         self.action_spaces = {a: self.action_space(a) for a in self.possible_agents}
+
+    @property
+    def max_cycles(self) -> int:
+        """Truncation horizon (control steps); the core truncates (PettingZoo's tests set it)."""
+        return self.core.cfg.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"max_cycles must be a positive int, got {value!r}")
+        self.core.cfg = self.cfg = dataclasses.replace(self.core.cfg, max_cycles=int(value))
 
     # ------------------------------------------------------------------ spaces
     def _check_agent(self, agent: str) -> None:
@@ -182,7 +218,7 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     @functools.lru_cache(maxsize=None)  # noqa: B019, UP033 (PettingZoo: same object each call)
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        return observation_box(self.core.obs_dim)
+        return observation_box(obs_dim(self.n_fingers))
 
     @functools.lru_cache(maxsize=None)  # noqa: B019, UP033
     def action_space(self, agent: str) -> spaces.Box:
@@ -192,8 +228,12 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; ``seed`` reseeds the env's generator (``None`` continues its stream).
-        ``options`` is accepted and ignored."""
-        obs = self.core.reset(seed=seed)[0]
+
+        ``options``: exact friction parameters of the episode (``coop_env.core.FRICTION_OPTIONS``,
+        e.g. ``{"mu": 0.4, "mass_scale": 1.1}``), read back by ``core.friction_params()``; bad
+        values raise ``ValueError``. Other keys are ignored with a warning (PettingZoo's API tests
+        reset with a placeholder option)."""
+        obs = self.core.reset(seed=seed, options=_known_options(options))[0]
         self.agents = self.possible_agents[:]
         self._has_reset = True
         if self._renderer is not None:
@@ -214,7 +254,7 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
             raise TypeError(f"actions must be a dict {{agent: action}} for agents {self.agents}, "
                             f"got {type(actions).__name__}")
         buf = self._act
-        shape = (2,)
+        shape = (ACTION_DIM,)
         for i, agent in enumerate(self.agents):
             try:
                 a = actions[agent]
@@ -239,26 +279,21 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         buf = self._gather(actions)
         core = self.core
         # _gather validated shape, dtype and finiteness into a float64 buffer: skip core.step's checks
-        obs, rew, term, _, info = core._advance(buf, self._normalized)
+        obs, rew, term, trunc, info = core._advance(buf, self._normalized)
         agents = self.agents
-        terminated = bool(term[0])
-        truncated = (not terminated) and int(core.steps[0]) >= self.max_cycles
+        terminated, truncated = bool(term[0]), bool(trunc[0])
         r = float(rew[0])
         o = obs[0]
-        fn = info["normal_forces"][0]
-        ft = info["tangential_forces"][0]
-        pe, te = float(info["pos_err"][0]), float(info["theta_err"][0])
-        mx, tm = float(info["max_normal"][0]), float(info["time"][0])
-        fnl, ftl = fn.tolist(), ft.tolist()
+        shared = env_info(info)
+        own = zip(info["normal_forces"][0].tolist(), info["tangential_forces"][0].tolist())
+        nk, tk = AGENT_INFO_KEYS
         observations, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
-        for i, a in enumerate(agents):
+        for i, (a, (fn, ft)) in enumerate(zip(agents, own)):
             observations[a] = o[i]
             rewards[a] = r
             terms[a] = terminated
             truncs[a] = truncated
-            infos[a] = {"pos_err": pe, "theta_err": te, "max_normal": mx,
-                        "normal_force": fnl[i], "tangential_force": ftl[i],
-                        "normal_forces": fn, "time": tm}
+            infos[a] = {**shared, nk: fn, tk: ft}
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -279,7 +314,7 @@ class _CoopPushAEC(parallel_to_aec_wrapper):
     def step(self, action: Any) -> None:
         agent = self.agent_selection
         if action is not None and not (self.terminations.get(agent) or self.truncations.get(agent)):
-            action = as_real_array(action, (2,), f"action of agent {agent!r}")
+            action = as_real_array(action, (ACTION_DIM,), f"action of agent {agent!r}")
         super().step(action)
 
 

@@ -1,4 +1,4 @@
-"""Batched rigid-body integration with implicit distributed friction (DESIGN.md, eq. 1).
+"""Batched rigid-body integration with implicit distributed friction (paper eq. 1; docs/design.md).
 
 Per physics step ``h`` and environment, with body-frame twist ``v = (v_x, v_y, w)``, applied
 body-frame wrench ``f`` (from the fingers, held over the control period) and
@@ -129,12 +129,16 @@ def _objective(x0, x1, x2, sx, sy, sw, mx, mw, h, dt):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _implicit_friction(x0, x1, x2, dterms, sx, sy, sw, mx, mw, rx, ry, c, h, l2, eps2,
-                       max_iter, tol, accept_tol):
-    """Newton solve of the backward-Euler friction step from the start ``x`` whose
-    dissipation terms ``dterms`` are known, with Armijo backtracking; each trial point costs one
-    pass over the cells. Returns ``(v+, the last evaluated point and its dissipation terms,
-    passes)``."""
+def _implicit_friction(x, dterms, target, mx, mw, cells, h, limits):
+    """Newton solve of the backward-Euler friction step ``argmin 1/2 |v - v*|^2_M + h D(v)`` from
+    the start twist ``x`` whose dissipation terms ``dterms`` are known, with ``target = v*``, the
+    metric ``M = diag(mx, mx, mw)`` and ``cells = (r_x, r_y, c_k, l^2, eps^2)`` of ``D``, with Armijo
+    backtracking; each trial point costs one pass over the cells. ``limits = (max passes, tol,
+    accept_tol)``. Returns ``(v+, the last evaluated point and its dissipation terms, passes)``."""
+    x0, x1, x2 = x
+    sx, sy, sw = target
+    rx, ry, c, l2, eps2 = cells
+    max_iter, tol, accept_tol = limits
     f, g0, g1, g2, H00, H01, H02, H11, H12, H22 = _objective(x0, x1, x2, sx, sy, sw, mx, mw, h,
                                                              dterms)
     it = 0
@@ -187,15 +191,22 @@ def _sticks(fx, fy, tz, st):
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub,
-                   l2, eps2, max_iter, tol, fric, power, iters):
-    """Advance env ``b``'s pose ``q[b]`` and world velocity ``v[b]`` in place over ``n_sub``
-    physics steps of ``h`` under body-frame finger wrenches ``fb`` (B, 3); ``radius`` is the
-    largest cell distance ``max |r_k|`` (speed scale of the stick test). Writes the last
-    step's body-frame friction wrench ``fric`` (B, 3), the largest friction power over the
-    substeps ``power`` (B,), and the number of passes over the cells ``iters`` (B,). ``stick``
-    (B, 6) holds each env's limit-set hull for the at-rest test (see ``stick_hull``); ``cache``
-    (B, 14) Newton's warm start (flag, twist, cell-pass terms), zeroed when an env is reset."""
+def _integrate_env(b, state, fr, geo, solver, out):
+    """Advance env ``b``'s pose ``state.q[b]`` and world velocity ``state.v[b]`` in place over
+    ``solver.n_sub`` physics steps of ``solver.h`` under the body-frame finger wrench ``out.fb[b]``
+    (held over the control period), with the friction ``fr`` (cell weights ``c_k = mu p_k`` of eq. 1
+    in ``fr.cw32``, the scales ``S``, the limit-set hull ``fr.stick`` for the at-rest test, see
+    ``stick_hull``) on the cells of ``geo`` (``geo.cell_radius = max |r_k|``, the speed scale of
+    the stick test). Writes the last step's body-frame friction wrench ``out.fric[b]``, the largest
+    friction power over the substeps ``out.power[b]`` and the number of passes over the cells
+    ``out.iters[b]``. ``solver.cache`` (B, 14) holds Newton's warm start (flag, twist, cell-pass
+    terms), zeroed when an env is reset."""
+    q, v, fb = state.q, state.v, out.fb
+    mass, inertia, cw, sF, sT, stick = fr.mass, fr.inertia, fr.cw32, fr.sF, fr.sT, fr.stick
+    rx, ry, radius = geo.rx32, geo.ry32, geo.cell_radius
+    cache, h, n_sub, l2, eps2 = solver.cache, solver.h, solver.n_sub, solver.l2, solver.eps2
+    max_iter, tol = solver.max_iter, solver.tol
+    fric, power, iters = out.fric, out.power, out.iters
     m = mass[b]
     stick_speed = 20.0 * math.sqrt(eps2)
     rest_speed = 2.0 * math.sqrt(eps2)
@@ -204,6 +215,8 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
     mx = m / sF[b]
     mw = inertia_b / sT[b]
     c = cw[b]
+    cells = (rx, ry, c, l2, eps2)
+    limits = (max_iter, tol, accept_tol)
     pmax = -np.inf
     at_rest_inside = _sticks(fb[b, 0], fb[b, 1], fb[b, 2], stick[b])
     # Newton's start: the last evaluated twist and its cell pass, kept across control steps
@@ -248,9 +261,8 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
             c0, c1, c2 = vx, vy, w
             cdt = _dissipation_terms(c0, c1, c2, rx, ry, c, l2, eps2)
             npass += 1
-        u0, u1, u2, c0, c1, c2, cdt, it = _implicit_friction(c0, c1, c2, cdt, sx, sy, sw, mx, mw,
-                                                             rx, ry, c, hh, l2, eps2, max_iter,
-                                                             tol, accept_tol)
+        u0, u1, u2, c0, c1, c2, cdt, it = _implicit_friction((c0, c1, c2), cdt, (sx, sy, sw), mx, mw, cells, hh,
+                                                             limits)
         have = True
         fx = m * (u0 - sx) / hh
         fy = m * (u1 - sy) / hh
@@ -259,9 +271,8 @@ def _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick
         if abs(u0) + abs(u1) + abs(u2) * radius < stick_speed:
             # stuck at the midpoint: stay on the stick branch (no extrapolated reversal)
             x0, x1, x2, c0, c1, c2, cdt, it2 = _implicit_friction(
-                c0, c1, c2, cdt, u0 + hh * fb[b, 0] / m, u1 + hh * fb[b, 1] / m,
-                u2 + hh * fb[b, 2] / inertia_b, mx, mw, rx, ry, c, hh, l2, eps2, max_iter, tol,
-                accept_tol)
+                (c0, c1, c2), cdt, (u0 + hh * fb[b, 0] / m, u1 + hh * fb[b, 1] / m, u2 + hh * fb[b, 2] / inertia_b),
+                mx, mw, cells, hh, limits)
             it += it2
             if abs(x0) + abs(x1) + abs(x2) * radius < rest_speed:
                 # regularised creep below the limit: the exact Coulomb solution is rest

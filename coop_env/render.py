@@ -16,6 +16,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from . import trajectories as traj
+from .layout import cone_edges
 
 __all__ = ["Renderer", "pressure_colormap"]
 
@@ -156,9 +157,13 @@ class Renderer:
         over = Image.new("RGBA", (S, S), (0, 0, 0, 0))
         od = ImageDraw.Draw(over)
         od.polygon([tuple(p) for p in ghost], fill=GHOST, outline=GHOST_LINE)
+        # cone edges n +- mu_f t as direction pairs (the columns 2k, 2k+1 of cone_edges), drawn
+        # outward from the contact (the finger pushes along them)
+        nt = np.empty((2, 2 * len(pc)))
+        nt[:, 0::2], nt[:, 1::2] = npx.T, tpx.T
+        edges = -cone_edges(nt, mu_f)
         for k in range(len(pc)):
-            e1 = -(npx[k] + mu_f * tpx[k])
-            e2 = -(npx[k] - mu_f * tpx[k])
+            e1, e2 = edges[:, 2 * k], edges[:, 2 * k + 1]
             e1, e2 = e1 / np.linalg.norm(e1), e2 / np.linalg.norm(e2)
             od.polygon([tuple(pc[k]), tuple(pc[k] + cone_len * e1), tuple(pc[k] + cone_len * e2)],
                        fill=CONE)

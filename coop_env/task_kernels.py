@@ -2,6 +2,11 @@
 termination and observations, fused with the physics (``physics.py``) into one numba call per
 control step (each threaded call costs ~0.1 ms to start on this machine, more than the task work).
 
+The kernels take the batched arrays as a few named bundles (namedtuples of arrays and scalars,
+built once by the core): :class:`State`, :class:`Friction`, :class:`Geometry`, :class:`Solver`,
+:class:`TaskSpec` and the per-call :class:`Outputs`. Each kernel has a serial and a threaded
+(``prange``) twin that loop over the same per-environment body.
+
 Written with numba because at B = 1 the ~40 small numpy operations of the same arithmetic cost
 about 100 us per step, several times the physics; ``trajectories.evaluate`` and
 ``CoopPushCore._observations`` hold the numpy reference these kernels are tested against.
@@ -10,19 +15,61 @@ about 100 us per step, several times the physics; ``trajectories.evaluate`` and
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
-from .friction import GRAVITY
+from .friction import GRAVITY, fit_field, uniform_loads
+from .layout import OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction
 from .rng import box_muller, draw_stream
-from .trajectories import AMP, C0, C1, FREQ, N_DRAWS, N_SIN, PHASE, T_BLEND, D, sample_trajectory
+from .trajectories import AMP, C0, C1, FREQ, N_DRAWS, N_SIN, PHASE, T_BLEND, D
 
 PI = math.pi
 #: threaded kernels from this batch size on (below it starting the pool costs more than it saves)
 PARALLEL_MIN_BATCH = 64
+
+#: the batched episode state (B, ...): pose q and world velocity v (X, Y, theta), time, control
+#: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done
+State = namedtuple("State", ["q", "v", "t", "steps", "params", "forces", "done"])
+#: the hidden friction of each env: mass, inertia, table mu, true finger mu_f, scales s_F, s_T and the
+#: finger-friction/mass scales (B,); cell weights c_k = mu p_k (B, K) (float64 and the float32 copy
+#: the solver reads), field coefficients (B, 5), tilt (B, 2), centre of pressure (B, 2), hull (B, 6)
+Friction = namedtuple("Friction", ["mass", "inertia", "mu", "mu_f_true", "sF", "sT", "mu_f_scale", "mass_scale",
+                                   "cw", "cw32", "coef", "lam", "centre", "stick"])
+#: cells (K,) of the body (float64 px, py and float32 rx32, ry32), their radii r and 1/r (0 at the
+#: centroid), areas; polygon vertices vx, vy; body radius, largest cell radius; grasp matrix W (3, 2N);
+#: per-finger observation rows Lobs (N, 4); the nominal body mass, inertia and finger mu_f
+Geometry = namedtuple("Geometry", ["px", "py", "rx32", "ry32", "r", "inv_r", "areas", "vx", "vy", "body_radius",
+                                   "cell_radius", "W", "Lobs", "body_mass", "body_inertia", "mu_f"])
+#: physics step h, substeps per control step, smoothing l^2, regularisation eps^2, Newton's limits and
+#: its warm-start cache (B, 14)
+Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache"])
+#: action bound and mapping, control period, episode length, termination, reward weights (4,),
+#: force normaliser, observation scales (5,)
+TaskSpec = namedtuple("TaskSpec", ["f_max", "control_dt", "max_cycles", "use_term", "term_pos", "term_theta",
+                                   "weights", "force_scale", "scales"])
+#: per-call results: body wrench fb (B, 3), observations (B, N, obs_dim) float32, reward, flags, errors,
+#: max normal force (B,), the reference (B, 3) x 3, friction wrench (B, 3), power (B,), cell passes (B,)
+Outputs = namedtuple("Outputs", ["fb", "obs", "reward", "terminated", "truncated", "ep", "eth", "maxfn", "qd", "dqd",
+                                 "ddqd", "fric", "power", "iters"])
+#: per-env Philox keys (B, 2) and block counters (B,)
+Streams = namedtuple("Streams", ["keys", "counters"])
+
+
+def entry_point(kernel, args: tuple):
+    """The compiled entry of ``kernel`` for the types of ``args`` (compiled or loaded from the
+    cache if needed). Calling it skips numba's per-call type dispatch, which costs ~7 us per step
+    for the bundles at B = 1 (typing each array of a namedtuple in Python); it must only get
+    arguments of exactly these types (the core passes its own arrays, of fixed dtypes and layouts).
+    Under a profiler the core calls the dispatcher instead, so profiles show the kernels' source."""
+    if not hasattr(kernel, "overloads"):  # NUMBA_DISABLE_JIT: a plain function
+        return kernel
+    sig = tuple(kernel.typeof_pyval(a) for a in args)
+    kernel.compile(sig)
+    return getattr(kernel.overloads.get(sig), "entry_point", None) or kernel
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -60,23 +107,19 @@ def _reference_env(params, t, b, qd, dqd, ddqd):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
+def _forces_env(b, actions, normalized, state, fr, geo, task, out):
+    """Finger forces ``(F_in, F_it)`` from the actions, ``F_n`` clipped to [0, F_max] and ``F_t`` to
+    the true friction cone ``|F_t| <= mu_f F_n``, and their object-frame wrench ``fb = W f``
+    (paper eq. 4 before the rotation to the world frame)."""
+    forces, fb, W, mu_f_true = state.forces, out.fb, geo.W, fr.mu_f_true
+    f_max, mu_f = task.f_max, geo.mu_f
     N = actions.shape[1]
     fb[b, 0] = 0.0
     fb[b, 1] = 0.0
     fb[b, 2] = 0.0
     for i in range(N):
-        a0, a1 = actions[b, i, 0], actions[b, i, 1]
-        if normalized:
-            a0 = min(1.0, max(-1.0, a0))
-            a1 = min(1.0, max(-1.0, a1))
-            fn = f_max * 0.5 * (a0 + 1.0)
-            ft = a1 * mu_f * fn
-        else:
-            fn = min(f_max, max(0.0, a0))
-            ft = a1
-        lim = mu_f_true[b] * fn
-        ft = min(lim, max(-lim, ft))
+        fn, ft = action_to_force(actions[b, i, 0], actions[b, i, 1], normalized, f_max, mu_f)
+        ft = clip_to_cone(fn, ft, mu_f_true[b])
         forces[b, i, 0] = fn
         forces[b, i, 1] = ft
         for r in range(3):
@@ -84,10 +127,12 @@ def _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-              weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-              maxfn, qd, dqd, ddqd):
-    _reference_env(params, t, b, qd, dqd, ddqd)
+def _post_env(b, state, geo, task, out):
+    """Reference, errors, reward, termination and observations of env ``b`` after its step."""
+    q, v, forces, steps = state.q, state.v, state.forces, state.steps
+    qd, dqd, ddqd, obs = out.qd, out.dqd, out.ddqd, out.obs
+    weights, scales, Lobs = task.weights, task.scales, geo.Lobs
+    _reference_env(state.params, state.t, b, qd, dqd, ddqd)
     N = forces.shape[1]
     ex0 = q[b, 0] - qd[b, 0]
     ey0 = q[b, 1] - qd[b, 1]
@@ -103,18 +148,18 @@ def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
         if not (math.isfinite(q[b, k]) and math.isfinite(v[b, k])):
             finite = False
     term = not finite
-    if use_term and (e > term_pos or abs(et) > term_theta):
+    if task.use_term and (e > task.term_pos or abs(et) > task.term_theta):
         term = True
     r = (weights[0] * math.exp(-e / 0.05) + weights[1] * math.exp(-abs(et) / 0.2)
-         - weights[2] * m / force_scale)
+         - weights[2] * m / task.force_scale)
     if term:
         r -= weights[3]
-    ep[b] = e
-    eth[b] = et
-    maxfn[b] = m
-    reward[b] = r
-    terminated[b] = term
-    truncated[b] = (steps[b] >= max_cycles) and not term
+    out.ep[b] = e
+    out.eth[b] = et
+    out.maxfn[b] = m
+    out.reward[b] = r
+    out.terminated[b] = term
+    out.truncated[b] = (steps[b] >= task.max_cycles) and not term
     # observations (object frame, scaled)
     c, s = math.cos(th), math.sin(th)
     ps, ts, vs, ws, acs = scales[0], scales[1], scales[2], scales[3], scales[4]
@@ -148,100 +193,48 @@ def _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
         o[11] = sh11
         o[12] = c
         o[13] = s
-        for k in range(4):
-            o[14 + k] = Lobs[i, k]
-        for k in range(N):
-            o[18 + k] = 1.0 if k == i else 0.0
+        for k in range(OBS_BASE - OBS_SHARED):  # contact point and normal of agent i
+            o[OBS_SHARED + k] = Lobs[i, k]
+        for k in range(N):  # one-hot agent index
+            o[OBS_BASE + k] = 1.0 if k == i else 0.0
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def post_parallel(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                  maxfn, qd, dqd, ddqd):
-    for b in prange(q.shape[0]):
-        _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                  maxfn, qd, dqd, ddqd)
-
-
-@njit(cache=True, error_model="numpy")
-def post_serial(q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                maxfn, qd, dqd, ddqd):
-    for b in range(q.shape[0]):
-        _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                  maxfn, qd, dqd, ddqd)
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def _post_subset_parallel(ids, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
-                          term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
-                          truncated, ep, eth, maxfn, qd, dqd, ddqd):
+def post_parallel(ids, state, geo, task, out):
+    """:func:`_post_env` for the envs ``ids`` (threaded)."""
     for j in prange(ids.shape[0]):
-        _post_env(ids[j], q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
-                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
-                  truncated, ep, eth, maxfn, qd, dqd, ddqd)
+        _post_env(ids[j], state, geo, task, out)
 
 
 @njit(cache=True, error_model="numpy")
-def _post_subset_serial(ids, q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
-                        term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
-                        truncated, ep, eth, maxfn, qd, dqd, ddqd):
+def post_serial(ids, state, geo, task, out):
     for j in range(ids.shape[0]):
-        _post_env(ids[j], q, v, forces, params, t, steps, max_cycles, use_term, term_pos,
-                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated,
-                  truncated, ep, eth, maxfn, qd, dqd, ddqd)
-
-
-def post_subset(ids, *args):
-    """``post_*`` restricted to the envs ``ids`` (after a partial reset); threads only for many
-    ids (starting the thread pool costs more than a few envs)."""
-    (_post_subset_parallel if ids.shape[0] >= 1024 else _post_subset_serial)(ids, *args)
+        _post_env(ids[j], state, geo, task, out)
 
 
 @njit(cache=True, error_model="numpy")
-def _step_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia, rx, ry,
-              radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric, power, iters,
-              control_dt, params, t, steps, max_cycles, use_term, term_pos, term_theta, weights,
-              force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth, maxfn, qd, dqd,
-              ddqd):
-    _forces_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb)
-    _integrate_env(b, q, v, fb, mass, inertia, rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2,
-                   eps2, max_iter, tol, fric, power, iters)
-    t[b] += control_dt
-    steps[b] += 1
-    _post_env(b, q, v, forces, params, t, steps, max_cycles, use_term, term_pos, term_theta, weights,
-              force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth, maxfn, qd, dqd, ddqd)
+def _step_env(b, actions, normalized, state, fr, geo, solver, task, out):
+    """One control step of env ``b``: finger forces and their wrench, the physics over the control
+    period, time, then reference, reward and observations."""
+    _forces_env(b, actions, normalized, state, fr, geo, task, out)
+    _integrate_env(b, state, fr, geo, solver, out)
+    state.t[b] += task.control_dt
+    state.steps[b] += 1
+    _post_env(b, state, geo, task, out)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def step_parallel(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia, rx,
-                  ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric, power,
-                  iters, control_dt, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                  weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                  maxfn, qd, dqd, ddqd):
-    """One control step of every env: forces (eq. 4), physics, time, reference, reward, obs."""
-    for b in prange(q.shape[0]):
-        _step_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia,
-                  rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric,
-                  power, iters, control_dt, params, t, steps, max_cycles, use_term, term_pos,
-                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated, truncated,
-                  ep, eth, maxfn, qd, dqd, ddqd)
+def step_parallel(actions, normalized, state, fr, geo, solver, task, out):
+    """One control step of every env (threaded): finger wrench (eq. 4), the dynamics of eq. 1 with the
+    distributed friction (``physics``), time, reference, reward, observations."""
+    for b in prange(actions.shape[0]):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
 
 
 @njit(cache=True, error_model="numpy")
-def step_serial(actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia, rx,
-                ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric, power,
-                iters, control_dt, params, t, steps, max_cycles, use_term, term_pos, term_theta,
-                weights, force_scale, scales, Lobs, obs, reward, terminated, truncated, ep, eth,
-                maxfn, qd, dqd, ddqd):
-    for b in range(q.shape[0]):
-        _step_env(b, actions, normalized, f_max, mu_f, mu_f_true, W, forces, fb, q, v, mass, inertia,
-                  rx, ry, radius, cw, sF, sT, stick, cache, h, n_sub, l2, eps2, max_iter, tol, fric,
-                  power, iters, control_dt, params, t, steps, max_cycles, use_term, term_pos,
-                  term_theta, weights, force_scale, scales, Lobs, obs, reward, terminated, truncated,
-                  ep, eth, maxfn, qd, dqd, ddqd)
+def step_serial(actions, normalized, state, fr, geo, solver, task, out):
+    for b in range(actions.shape[0]):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
 
 
 #: stream layout of one reset: trajectory and friction uniforms, then Box-Muller pairs for the normals
@@ -250,21 +243,15 @@ N_BLOCKS = -(-(N_U + 2 * ((N_NORMAL + 1) // 2)) // 4)  # Philox blocks of 4 unif
 
 
 @njit(cache=True, error_model="numpy")
-def _reset_env(i, keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
-               body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
-               cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad):
-    """Start a new episode in env ``i``: draw its block of ``N_BLOCKS`` from its stream, sample the
-    reference (``trajectories``) and the hidden friction (``presets``), reset the state."""
-    u = np.empty(4 * N_BLOCKS)
-    draw_stream(i, keys, counters, N_BLOCKS, u)
-    z = np.empty(N_NORMAL)
-    box_muller(u[N_U:], z)
-    sample_trajectory(task, u[:N_DRAWS], params[i], q[i])
-    mu_i, sF[i], sT[i], mfs, ms = draw_friction(preset, u[N_DRAWS:N_U], z, radius, px, py, areas, vx, vy,
-                                               coef[i], lam[i], cw[i])
-    m = body_mass * ms
-    mass[i], inertia[i], mu[i], mu_f_true[i] = m, body_inertia * ms, mu_i, mu_f * mfs
+def apply_friction(i, mu_i, sF_i, sT_i, mfs, ms, geo, fr):
+    """Env ``i``'s friction from its normalised cell loads ``fr.cw[i]`` (sum 1), replaced by the cell
+    weights ``c_k = mu p_k`` (sum ``mu m g``, eq. 1), with mu, the scales and the limit-set hull;
+    returns whether every weight is finite and non-negative."""
+    m = geo.body_mass * ms
+    fr.mass[i], fr.inertia[i], fr.mu[i], fr.mu_f_true[i] = m, geo.body_inertia * ms, mu_i, geo.mu_f * mfs
+    fr.sF[i], fr.sT[i], fr.mu_f_scale[i], fr.mass_scale[i] = sF_i, sT_i, mfs, ms
     scale = mu_i * m * GRAVITY
+    cw, cw32 = fr.cw, fr.cw32
     ok = True
     for k in range(cw.shape[1]):
         w = cw[i, k] * scale
@@ -272,32 +259,75 @@ def _reset_env(i, keys, counters, task, preset, radius, px, py, r, inv_r, areas,
             ok = False
         cw[i, k] = w
         cw32[i, k] = w
-    bad[i] = not ok
-    stick_hull(px, py, r, inv_r, cw[i], sF[i], sT[i], stick[i])
-    v[i, :] = 0.0
-    t[i] = 0.0
-    steps[i] = 0
-    forces[i] = 0.0
-    done[i] = False
-    cache[i, :] = 0.0
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def reset_parallel(ids, keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
-                   body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
-                   cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad):
-    """:func:`_reset_env` for every env in ``ids`` (distinct)."""
-    for j in prange(ids.shape[0]):
-        _reset_env(ids[j], keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
-                   body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
-                   cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad)
+    stick_hull(geo.px, geo.py, geo.r, geo.inv_r, cw[i], fr.sF[i], fr.sT[i], fr.stick[i])
+    return ok
 
 
 @njit(cache=True, error_model="numpy")
-def reset_serial(ids, keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
-                 body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
-                 cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad):
+def _reset_env(j, i, rng, pv, geo, state, fr, solver, u_traj, bad):
+    """Start a new episode in env ``i`` (``j``-th of the batch): draw its block of ``N_BLOCKS`` from
+    its stream, keep the trajectory uniforms ``u_traj[j]`` (the task samples from them), draw the
+    hidden friction under the preset parameters ``pv`` (``presets``) and reset the state."""
+    u = np.empty(4 * N_BLOCKS)
+    draw_stream(i, rng.keys, rng.counters, N_BLOCKS, u)
+    z = np.empty(N_NORMAL)
+    box_muller(u[N_U:], z)
+    u_traj[j, :] = u[:N_DRAWS]
+    polygon = (geo.body_radius, geo.px, geo.py, geo.areas, geo.vx, geo.vy)
+    mu_i, sF_i, sT_i, mfs, ms = draw_friction(pv, u[N_DRAWS:N_U], z, polygon, fr.coef[i], fr.lam[i], fr.cw[i],
+                                               fr.centre[i])
+    bad[i] = not apply_friction(i, mu_i, sF_i, sT_i, mfs, ms, geo, fr)
+    state.v[i, :] = 0.0
+    state.t[i] = 0.0
+    state.steps[i] = 0
+    state.forces[i] = 0.0
+    state.done[i] = False
+    solver.cache[i, :] = 0.0
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def reset_parallel(ids, rng, pv, geo, state, fr, solver, u_traj, bad):
+    """:func:`_reset_env` for every env in ``ids`` (distinct; threaded)."""
+    for j in prange(ids.shape[0]):
+        _reset_env(j, ids[j], rng, pv, geo, state, fr, solver, u_traj, bad)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_serial(ids, rng, pv, geo, state, fr, solver, u_traj, bad):
     for j in range(ids.shape[0]):
-        _reset_env(ids[j], keys, counters, task, preset, radius, px, py, r, inv_r, areas, vx, vy,
-                   body_mass, body_inertia, mu_f, q, v, t, steps, params, forces, done, mass, inertia, mu,
-                   cw, cw32, sF, sT, mu_f_true, coef, lam, cache, stick, bad)
+        _reset_env(j, ids[j], rng, pv, geo, state, fr, solver, u_traj, bad)
+
+
+@njit(cache=True, error_model="numpy")
+def fit_fields(coef, centre, exact, geo, out_coef, out_lam, out_loads):
+    """Fields of given coefficients ``coef`` (n, 5) and centres of pressure ``centre`` (n, 2) (the
+    centre is never moved): with ``exact[j]`` the coefficients are kept as given, else weakened as
+    the presets do until the field is positive. Zero coefficients and centre give uniform pressure.
+    Returns the successful attempt per row (-1: no positive field has that centre)."""
+    n = coef.shape[0]
+    att = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        if (coef[j, 0] == 0.0 and coef[j, 1] == 0.0 and coef[j, 2] == 0.0 and coef[j, 3] == 0.0
+                and coef[j, 4] == 0.0 and centre[j, 0] == 0.0 and centre[j, 1] == 0.0):
+            out_coef[j, :] = 0.0
+            out_lam[j, :] = 0.0
+            uniform_loads(geo.areas, out_loads[j])
+            att[j] = 0
+        else:
+            polygon = (geo.body_radius, geo.px, geo.py, geo.areas, geo.vx, geo.vy)
+            att[j] = fit_field(coef[j], centre[j], polygon, out_coef[j], out_lam[j], out_loads[j],
+                               1 if exact[j] else 40, False)
+    return att
+
+
+@njit(cache=True, error_model="numpy")
+def set_friction(ids, vals, loads, coef, lam, geo, fr, bad):
+    """Give envs ``ids`` the friction ``vals`` (n, 7): ``mu, s_F, s_T, mu_f scale, mass scale,
+    centre (2)``, with the fitted loads, coefficients and tilts of :func:`fit_fields`."""
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        fr.cw[i, :] = loads[j]
+        fr.coef[i, :] = coef[j]
+        fr.lam[i, :] = lam[j]
+        fr.centre[i, 0], fr.centre[i, 1] = vals[j, 5], vals[j, 6]
+        bad[i] = not apply_friction(i, vals[j, 0], vals[j, 1], vals[j, 2], vals[j, 3], vals[j, 4], geo, fr)

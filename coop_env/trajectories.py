@@ -6,12 +6,21 @@ Every task is one parametric family, per axis (X, Y, theta)::
 
 with ``s`` the quintic minimum-jerk blend ``10 u^3 - 15 u^4 + 6 u^5``. Parameters are arrays
 ``(B, 3, P)`` so the batched simulator evaluates every environment at once.
+
+A task is one :class:`Task` entry of ``TASK_REGISTRY`` (its parameter draw, its start, its
+documentation); adding one is one function and one :func:`register_task` call
+(``docs/adding-a-task.md``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
+
+from .presets import _Names
 
 N_SIN = 3
 #: parameter layout along the last axis
@@ -20,9 +29,51 @@ AMP, FREQ, PHASE = 4, 4 + N_SIN, 4 + 2 * N_SIN
 N_PARAMS = 4 + 3 * N_SIN
 N_DRAWS = 6 + 9 * N_SIN  # uniforms drawn per episode
 
-TASKS = ("paper", "circle", "figure8", "line", "random", "hold")
+__all__ = ["TASKS", "TASK_REGISTRY", "Task", "register_task", "N_PARAMS", "N_DRAWS", "sample_trajectory",
+           "sample_trajectories", "sample_batch", "evaluate"]
 
-__all__ = ["TASKS", "N_PARAMS", "N_DRAWS", "sample_trajectory", "sample_trajectories", "evaluate"]
+
+@dataclass(frozen=True)
+class Task:
+    """One task: its parameter draw, its start and its one-line documentation.
+
+    ``sample(u, p)`` (a numba ``@njit(cache=True)`` function) writes the task's columns of the
+    reference parameters ``p`` (3, N_PARAMS) from uniforms ``u`` (N_DRAWS,) in [0, 1): ``u[6:]`` are
+    the task's own; ``p`` arrives zeroed, with the random pose ``C0`` already set when
+    ``random_pose``. The reference kernel is the parametric family of this module (:func:`evaluate`
+    in numpy, compiled in ``task_kernels``), shared by every task. The start pose is ``start`` if
+    given, else the reference's pose at t = 0 plus a small offset (``u[3:6]``: up to 2 cm, 0.05 rad).
+    """
+
+    name: str
+    sample: Callable[[np.ndarray, np.ndarray], None]
+    doc: str
+    random_pose: bool = True
+    start: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"Task name must be a non-empty str, got {self.name!r}")
+        if not callable(self.sample):
+            raise TypeError(f"Task sample must be a callable sample(u, p), got {self.sample!r}")
+        if self.start is not None and (len(self.start) != 3 or not np.all(np.isfinite(self.start))):
+            raise ValueError(f"Task start must be None or a finite pose (X, Y, theta), got {self.start!r}")
+
+
+#: name -> :class:`Task`
+TASK_REGISTRY: dict[str, Task] = {}
+#: task names (live view of ``TASK_REGISTRY``)
+TASKS = _Names(TASK_REGISTRY)
+
+
+def register_task(task: Task, replace: bool = False) -> Task:
+    """Add ``task`` to the registry (``make_config(task=task.name)`` then accepts it)."""
+    if not isinstance(task, Task):
+        raise TypeError(f"register_task takes a Task, got {type(task).__name__}")
+    if task.name in TASK_REGISTRY and not replace:
+        raise ValueError(f"task {task.name!r} is already registered (pass replace=True)")
+    TASK_REGISTRY[task.name] = task
+    return task
 
 
 def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,80 +98,127 @@ def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 
 
 @njit(cache=True, error_model="numpy")
-def sample_trajectory(task: int, u: np.ndarray, p: np.ndarray, q0: np.ndarray) -> None:
-    """One episode's parameters ``p`` (3, N_PARAMS) and start pose ``q0`` (3,), written in full,
-    from uniforms ``u`` (N_DRAWS,) in [0, 1); ``task`` indexes ``TASKS``.
+def _paper(u, p):
+    """X = sin t, Y = cos t, theta = 0.5 sin t (paper Section IV, eq. 43)."""
+    p[0, AMP], p[0, FREQ], p[0, PHASE] = 1.0, 1.0, 0.0
+    p[1, AMP], p[1, FREQ], p[1, PHASE] = 1.0, 1.0, np.pi / 2
+    p[2, AMP], p[2, FREQ], p[2, PHASE] = 0.5, 1.0, 0.0
 
-    - ``paper``: X = sin t, Y = cos t, theta = 0.5 sin t; start (1, 0.5, 0.2) (Section IV).
-    - ``circle``: radius 0.15-0.3 m, period 8-16 s, random centre, phase and direction; theta
-      turns with the tangent times a random gain in [-0.5, 0.5].
-    - ``figure8``: lemniscate-like X = a sin wt, Y = b sin 2wt; theta = 0.3 sin wt.
-    - ``line``: constant speed 0.03-0.1 m/s in a random direction, slow constant spin.
-    - ``random``: three random sinusoids per axis (smooth, bounded speed).
-    - ``hold``: a minimum-jerk move to a random pose 0.1-0.3 m away within 2-4 s, then hold.
 
-    Except for ``paper``, the start pose is the reference's initial pose plus a small offset
-    (up to 2 cm, 0.05 rad). Columns: ``u[0:3]`` pose, ``u[3:6]`` offset, ``u[6:]`` task.
-    """
-    p[:] = 0.0
-    if task == 0:  # paper
-        p[0, AMP], p[0, FREQ], p[0, PHASE] = 1.0, 1.0, 0.0
-        p[1, AMP], p[1, FREQ], p[1, PHASE] = 1.0, 1.0, np.pi / 2
-        p[2, AMP], p[2, FREQ], p[2, PHASE] = 0.5, 1.0, 0.0
-        q0[0], q0[1], q0[2] = 1.0, 0.5, 0.2
-        return
-    p[0, C0] = -0.2 + 0.4 * u[0]
-    p[1, C0] = -0.2 + 0.4 * u[1]
-    p[2, C0] = -np.pi + 2 * np.pi * u[2]
-    if task == 1:  # circle
-        r = 0.15 + 0.15 * u[6]
-        w = 2 * np.pi / (8.0 + 8.0 * u[7]) * (1.0 if u[8] < 0.5 else -1.0)
-        ph = 2 * np.pi * u[9]
-        p[0, AMP], p[0, FREQ], p[0, PHASE] = r, w, ph + np.pi / 2
-        p[1, AMP], p[1, FREQ], p[1, PHASE] = r, w, ph
-        p[2, C1] = w * (-0.5 + u[10])
-    elif task == 2:  # figure8
-        a, b = 0.15 + 0.15 * u[6], 0.08 + 0.07 * u[7]
-        w = 2 * np.pi / (10.0 + 6.0 * u[8])
-        p[0, AMP], p[0, FREQ] = a, w
-        p[1, AMP], p[1, FREQ] = b, 2 * w
-        p[2, AMP], p[2, FREQ] = 0.3, w
-    elif task == 3:  # line
-        speed, ang = 0.03 + 0.07 * u[6], 2 * np.pi * u[7]
-        p[0, C1], p[1, C1] = speed * np.cos(ang), speed * np.sin(ang)
-        p[2, C1] = -0.1 + 0.2 * u[8]
-    elif task == 4:  # random
-        i = 6
-        for axis in range(3):
-            scale = 0.3 if axis == 2 else 0.1
-            for j in range(N_SIN):
-                p[axis, AMP + j] = (0.3 + 0.7 * u[i]) * scale / (1 + j)
-                p[axis, FREQ + j] = 0.2 + 1.0 * u[i + 1]
-                p[axis, PHASE + j] = 2 * np.pi * u[i + 2]
-                i += 3
-    else:  # hold
-        dist, ang = 0.1 + 0.2 * u[6], 2 * np.pi * u[7]
-        p[0, D], p[1, D] = dist * np.cos(ang), dist * np.sin(ang)
-        p[2, D] = -0.5 + u[8]
-        T = 2.0 + 2.0 * u[9]
-        p[0, T_BLEND], p[1, T_BLEND], p[2, T_BLEND] = T, T, T
-    for ax in range(3):  # the blend is 0 at t = 0
-        q = p[ax, C0]
+@njit(cache=True, error_model="numpy")
+def _circle(u, p):
+    r = 0.15 + 0.15 * u[6]
+    w = 2 * np.pi / (8.0 + 8.0 * u[7]) * (1.0 if u[8] < 0.5 else -1.0)
+    ph = 2 * np.pi * u[9]
+    p[0, AMP], p[0, FREQ], p[0, PHASE] = r, w, ph + np.pi / 2
+    p[1, AMP], p[1, FREQ], p[1, PHASE] = r, w, ph
+    p[2, C1] = w * (-0.5 + u[10])
+
+
+@njit(cache=True, error_model="numpy")
+def _figure8(u, p):
+    a, b = 0.15 + 0.15 * u[6], 0.08 + 0.07 * u[7]
+    w = 2 * np.pi / (10.0 + 6.0 * u[8])
+    p[0, AMP], p[0, FREQ] = a, w
+    p[1, AMP], p[1, FREQ] = b, 2 * w
+    p[2, AMP], p[2, FREQ] = 0.3, w
+
+
+@njit(cache=True, error_model="numpy")
+def _line(u, p):
+    speed, ang = 0.03 + 0.07 * u[6], 2 * np.pi * u[7]
+    p[0, C1], p[1, C1] = speed * np.cos(ang), speed * np.sin(ang)
+    p[2, C1] = -0.1 + 0.2 * u[8]
+
+
+@njit(cache=True, error_model="numpy")
+def _random(u, p):
+    i = 6
+    for axis in range(3):
+        scale = 0.3 if axis == 2 else 0.1
         for j in range(N_SIN):
-            q += p[ax, AMP + j] * np.sin(p[ax, PHASE + j])
-        q0[ax] = q
-    q0[0] += -0.02 + 0.04 * u[3]
-    q0[1] += -0.02 + 0.04 * u[4]
-    q0[2] += -0.05 + 0.1 * u[5]
+            p[axis, AMP + j] = (0.3 + 0.7 * u[i]) * scale / (1 + j)
+            p[axis, FREQ + j] = 0.2 + 1.0 * u[i + 1]
+            p[axis, PHASE + j] = 2 * np.pi * u[i + 2]
+            i += 3
+
+
+@njit(cache=True, error_model="numpy")
+def _hold(u, p):
+    dist, ang = 0.1 + 0.2 * u[6], 2 * np.pi * u[7]
+    p[0, D], p[1, D] = dist * np.cos(ang), dist * np.sin(ang)
+    p[2, D] = -0.5 + u[8]
+    T = 2.0 + 2.0 * u[9]
+    p[0, T_BLEND], p[1, T_BLEND], p[2, T_BLEND] = T, T, T
+
+
+register_task(Task("paper", _paper, "X = sin t, Y = cos t, theta = 0.5 sin t from (1, 0.5, 0.2) (paper Section IV)",
+                   random_pose=False, start=(1.0, 0.5, 0.2)))
+register_task(Task("circle", _circle, "circle of radius 0.15-0.3 m, period 8-16 s, random centre, phase and "
+                                      "direction; theta turns with the tangent x a gain in [-0.5, 0.5]"))
+register_task(Task("figure8", _figure8, "lemniscate-like X = a sin wt, Y = b sin 2wt; theta = 0.3 sin wt"))
+register_task(Task("line", _line, "constant speed 0.03-0.1 m/s in a random direction, slow constant spin"))
+register_task(Task("random", _random, "three random sinusoids per axis (smooth, bounded speed)"))
+register_task(Task("hold", _hold, "a minimum-jerk move to a random pose 0.1-0.3 m away within 2-4 s, then hold"))
+
+
+@njit(cache=True, error_model="numpy")
+def _begin(ids, u, params, random_pose):
+    """Zero the parameters of envs ``ids`` and draw the random pose ``C0`` from ``u[:, 0:3]``."""
+    for j in range(ids.shape[0]):
+        p = params[ids[j]]
+        p[:] = 0.0
+        if random_pose:
+            p[0, C0] = -0.2 + 0.4 * u[j, 0]
+            p[1, C0] = -0.2 + 0.4 * u[j, 1]
+            p[2, C0] = -np.pi + 2 * np.pi * u[j, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def _start(ids, u, params, q0, fixed, start):
+    """Start poses ``q0[ids]``: ``start`` if ``fixed``, else the reference at t = 0 plus the offset
+    ``u[:, 3:6]`` (the blend is 0 at t = 0)."""
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        if fixed:
+            q0[i, 0], q0[i, 1], q0[i, 2] = start[0], start[1], start[2]
+            continue
+        p = params[i]
+        for ax in range(3):
+            q = p[ax, C0]
+            for k in range(N_SIN):
+                q += p[ax, AMP + k] * np.sin(p[ax, PHASE + k])
+            q0[i, ax] = q
+        q0[i, 0] += -0.02 + 0.04 * u[j, 3]
+        q0[i, 1] += -0.02 + 0.04 * u[j, 4]
+        q0[i, 2] += -0.05 + 0.1 * u[j, 5]
+
+
+def sample_batch(task: Task, ids: np.ndarray, u: np.ndarray, params: np.ndarray, q0: np.ndarray) -> None:
+    """Episode parameters ``params[ids]`` (3, N_PARAMS) and start poses ``q0[ids]`` of ``task`` from
+    the rows of ``u`` (len(ids), N_DRAWS) (``ids`` int64, distinct)."""
+    _begin(ids, u, params, task.random_pose)
+    sample = task.sample
+    for j in range(ids.shape[0]):
+        sample(u[j], params[ids[j]])
+    fixed = task.start is not None
+    _start(ids, u, params, q0, fixed, np.asarray(task.start if fixed else (0.0, 0.0, 0.0), dtype=float))
+
+
+def sample_trajectory(task: str, u: np.ndarray, p: np.ndarray, q0: np.ndarray) -> None:
+    """One episode's parameters ``p`` (3, N_PARAMS) and start pose ``q0`` (3,) of ``task`` (a name),
+    written in full, from uniforms ``u`` (N_DRAWS,) in [0, 1)."""
+    pp, qq = sample_trajectories(task, np.asarray(u, dtype=float)[None])
+    p[:] = pp[0]
+    q0[:] = qq[0]
 
 
 def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`sample_trajectory` for rows of ``u`` (n, N_DRAWS): parameters (n, 3, N_PARAMS)
-    and start poses (n, 3)."""
+    """Episode parameters (n, 3, N_PARAMS) and start poses (n, 3) of ``task`` for the rows of
+    ``u`` (n, N_DRAWS)."""
     if task not in TASKS:
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
     u = np.ascontiguousarray(u, dtype=float)
     p, q0 = np.empty((u.shape[0], 3, N_PARAMS)), np.empty((u.shape[0], 3))
-    for i in range(u.shape[0]):
-        sample_trajectory(TASKS.index(task), u[i], p[i], q0[i])
+    sample_batch(TASK_REGISTRY[task], np.arange(u.shape[0]), u, p, q0)
     return p, q0

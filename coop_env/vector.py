@@ -17,12 +17,10 @@ from gymnasium.vector.utils import batch_space
 
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
+from .layout import ACTION_DIM, INFO_KEYS, obs_dim
 from .parallel import action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushVectorEnv"]
-
-_INFO_SCALARS = ("pos_err", "theta_err", "max_normal", "friction_power", "time")
-_INFO_VECTORS = ("normal_forces", "tangential_forces")
 
 
 def _seed_list(seed: Any, n: int) -> list[int | None]:
@@ -39,7 +37,7 @@ def _seed_list(seed: Any, n: int) -> list[int | None]:
 class CoopPushVectorEnv(VectorEnv):
     """B centralized cooperative-pushing envs on one :class:`CoopPushCore` (``num_envs=B``).
 
-    Spaces: ``single_observation_space`` ``Box(-inf, inf, (N (18 + N),))``,
+    Spaces: ``single_observation_space`` ``Box(-inf, inf, (N obs_dim(N),))`` (``coop_env.layout``),
     ``single_action_space`` ``Box(-1, 1, (2N,))`` (as :class:`CoopPushCentralizedEnv`);
     ``observation_space``/``action_space`` are their batches ``(B, ...)``.
 
@@ -72,11 +70,11 @@ class CoopPushVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt,
                          "autoreset_mode": mode}
         self.render_mode = cfg.render_mode
-        self.single_observation_space = observation_box(n * self.core.obs_dim)
+        self.single_observation_space = observation_box(n * obs_dim(n))
         self.single_action_space = action_box(cfg, n)
         self.observation_space = batch_space(self.single_observation_space, B)
         self.action_space = batch_space(self.single_action_space, B)
-        self._shape = (B, 2 * n)
+        self._shape = (B, ACTION_DIM * n)
         self._autoreset = np.zeros(B, dtype=bool)
         self._has_reset = False
         self._renderers: dict[int, Any] = {}
@@ -96,10 +94,17 @@ class CoopPushVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every env (or those in ``options["reset_mask"]``); ``seed``: ``None`` continues
-        each env's stream, an int ``s`` seeds env ``i`` with ``s + i``, a list one seed per env."""
+        each env's stream, an int ``s`` seeds env ``i`` with ``s + i``, a list one seed per env.
+
+        The other ``options`` keys are the core's exact friction parameters of the envs being reset
+        (``coop_env.core.FRICTION_OPTIONS``; a value for all of them or one row per reset env, in
+        env order); unknown keys raise ``ValueError``."""
         B = self.num_envs
         seeds = _seed_list(seed, B)
-        mask = None if options is None else options.get("reset_mask")
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+        friction = dict(options or {})
+        mask = friction.pop("reset_mask", None)
         if mask is not None:
             mask = np.asarray(mask)
             if mask.shape != (B,) or mask.dtype != np.bool_:
@@ -111,7 +116,7 @@ class CoopPushVectorEnv(VectorEnv):
         else:
             ids = np.arange(B)
         self._reseed(seeds, ids)
-        obs = self.core.reset(env_ids=ids)
+        obs = self.core.reset(env_ids=ids, options=friction or None)
         self._autoreset[ids] = False
         self._has_reset = True
         for i in ids:
@@ -136,10 +141,11 @@ class CoopPushVectorEnv(VectorEnv):
             bad = ids[~(np.isfinite(core.q[ids]).all(1) & np.isfinite(core.v[ids]).all(1))]
             core.q[bad] = 0.0
             core.v[bad] = 0.0
-        obs, rew, term, _, info = core.step(a.reshape(B, self.n_fingers, 2))
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        # same-step: the core resets the envs that end in this step (info["reset_ids"], final_obs)
+        obs, rew, term, trunc, info = core.step(a.reshape(B, self.n_fingers, ACTION_DIM), autoreset=same_step)
         obs = obs.reshape(B, -1)
-        trunc = (core.steps >= self.cfg.max_cycles) & ~term
-        infos: dict[str, Any] = {k: info[k] for k in _INFO_SCALARS + _INFO_VECTORS}
+        infos: dict[str, Any] = {k: info[k] for k in INFO_KEYS}
         present = np.ones(B, dtype=bool)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and auto.any():
             ids = np.flatnonzero(auto)
@@ -151,25 +157,24 @@ class CoopPushVectorEnv(VectorEnv):
             for v in infos.values():
                 v[ids] = 0.0
         done = term | trunc
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
-            ids = np.flatnonzero(done)
+        if same_step and done.any():
+            ids = info["reset_ids"]
             final_obs = np.full(B, None, dtype=object)
-            for i in ids:
-                final_obs[i] = obs[i].copy()
+            for j, i in enumerate(ids):
+                final_obs[i] = info["final_obs"][j].reshape(-1)
             final_info = {k: np.zeros_like(v) for k, v in infos.items()}
             for k, v in infos.items():
                 final_info[k][ids] = v[ids]
                 final_info["_" + k] = done.copy()
                 v[ids] = 0.0
-            obs[ids] = core.reset(env_ids=ids).reshape(B, -1)[ids]
             present[ids] = False
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         if present.any():
-            for k in _INFO_SCALARS + _INFO_VECTORS:
+            for k in INFO_KEYS:
                 infos["_" + k] = present.copy()
         else:  # as SyncVectorEnv: no env reported step metrics
-            for k in _INFO_SCALARS + _INFO_VECTORS:
+            for k in INFO_KEYS:
                 del infos[k]
         self._autoreset = done
         if self.render_mode == "human":
@@ -193,6 +198,6 @@ class CoopPushVectorEnv(VectorEnv):
         return None if self.render_mode == "human" else tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
-        for r in self._renderers.values():
+        for r in getattr(self, "_renderers", {}).values():  # also after a failed __init__
             r.close()
         self._renderers = {}

@@ -1,4 +1,4 @@
-"""Bad input at step time raises a clear error and leaves the env's state unchanged (issue 2)."""
+"""Bad input at step time raises a clear error and leaves the env's state unchanged."""
 
 from __future__ import annotations
 

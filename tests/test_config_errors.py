@@ -1,4 +1,4 @@
-"""Configuration validation: the same ``ValueError`` through every constructor (issue 2)."""
+"""Configuration validation: the same ``ValueError`` through every constructor."""
 
 from __future__ import annotations
 

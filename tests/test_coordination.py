@@ -12,13 +12,13 @@ from scipy.optimize import linprog
 import coop_env
 from baselines.coordination import (
     CoordinationResult,
-    benchmark,
     minimax_distribution,
     minimax_distribution_cvxpy,
     qp_distribution,
     torque_length,
     wrench_error,
 )
+from train.bench_coordination import benchmark
 
 HIGHS_OPTS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 BODY = coop_env.paper_triangle()

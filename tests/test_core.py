@@ -75,3 +75,44 @@ def test_partial_reset_returns_the_same_observations_as_a_full_recompute():
     assert core.steps[5] == 0 and core.steps[7] == 1
     with pytest.raises(ValueError, match="env_ids"):
         core.reset(env_ids=[300])
+
+
+def test_same_step_autoreset_matches_a_manual_reset():
+    kw = dict(task="hold", preset="hard", max_cycles=7)
+    a, b = CoopPushCore(6, **kw), CoopPushCore(6, **kw)
+    a.reset(seed=4)
+    b.reset(seed=4)
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(16):
+        act = rng.uniform(-1, 1, (6, 3, 2))
+        oa, ra, ta, tra, ia = a.step(act, autoreset=True)
+        ob, rb, tb, trb, ib = b.step(act)
+        np.testing.assert_array_equal(tra, (b.steps >= 7) & ~tb)  # truncation comes from the kernel
+        done = tb | trb
+        np.testing.assert_array_equal(ia["reset_ids"], np.flatnonzero(done))
+        np.testing.assert_array_equal(ia["final_obs"], ob[done])
+        np.testing.assert_array_equal(ia["final_state"], b.state()[done])
+        if done.any():
+            ob = b.reset(env_ids=done)
+            ended += int(done.sum())
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(ra, rb)
+    assert ended >= 6
+    with pytest.raises(ValueError, match="autoreset"):
+        a.step(act, autoreset="yes")
+
+
+def test_compiled_kernels_are_loaded_from_the_cache_in_a_new_process():
+    # the bundled kernels keep numba's on-disk cache (cache=True) for the serial and threaded twins
+    import subprocess
+    import sys
+
+    CoopPushCore(70).reset(seed=0)  # compiled (or loaded) here, so the cache exists
+    code = ("import numpy as np; from coop_env import CoopPushCore; from coop_env import task_kernels as tk\n"
+            "for B in (1, 70):\n"
+            "    c = CoopPushCore(B); c.reset(seed=0); c.step(np.zeros((B, 3, 2)))\n"
+            "print(all(len(getattr(tk, k).stats.cache_hits) > 0 and not getattr(tk, k).stats.cache_misses\n"
+            "          for k in ('step_serial', 'step_parallel', 'reset_serial', 'post_serial')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.stdout.strip().splitlines()[-1] == "True", out.stdout + out.stderr

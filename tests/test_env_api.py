@@ -1,4 +1,4 @@
-"""PettingZoo and Gymnasium API checkers on every preset and task (issue 2, "Tests")."""
+"""PettingZoo and Gymnasium API checkers on every preset and task."""
 
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ from coop_env.trajectories import TASKS
 
 pytestmark = pytest.mark.filterwarnings(
     "ignore:.*infinity.*:UserWarning",  # the observation Box is unbounded by design
+    "ignore:reset options .* not used:UserWarning",  # PettingZoo's API tests reset with a placeholder
 )
 
 CASES = [(p, t) for p in PRESETS for t in TASKS]
@@ -113,8 +114,8 @@ def test_infos_and_truncation_at_max_cycles() -> None:
         assert all(trunc.values()) == (k == 4)
     assert par.agents == []
     info = infos["finger_1"]
-    assert set(info) == {"pos_err", "theta_err", "max_normal", "normal_force",
-                         "tangential_force", "normal_forces", "time"}
+    assert set(info) == {"pos_err", "theta_err", "max_normal", "normal_force", "tangential_force",
+                         "normal_forces", "tangential_forces", "friction_power", "time"}
     fn = par.core.forces[0, :, 0]
     assert info["normal_force"] == pytest.approx(fn[1])
     np.testing.assert_allclose(info["normal_forces"], fn)
@@ -122,6 +123,60 @@ def test_infos_and_truncation_at_max_cycles() -> None:
     assert info["time"] == pytest.approx(0.05)
     assert isinstance(info["pos_err"], float) and isinstance(rew["finger_0"], float)
     assert len({r for r in rew.values()}) == 1  # shared reward
+    par.max_cycles = 2  # PettingZoo's parallel_api_test sets the horizon as an attribute
+    par.reset(seed=1)
+    assert not any(par.step(act)[3].values()) and all(par.step(act)[3].values())
+    assert par.core.cfg.max_cycles == 2 and par.agents == []
+    with pytest.raises(ValueError, match="max_cycles"):
+        par.max_cycles = 0
+
+
+def test_pettingzoo_and_gymnasium_infos_carry_the_same_keys_and_values() -> None:
+    """Same seed and actions: every agent's info holds the Gymnasium info (same keys, same
+    values), plus that agent's own forces."""
+    from coop_env.layout import AGENT_INFO_KEYS, INFO_KEYS
+
+    par = coop_env.parallel_env(preset="hard", max_cycles=3)
+    genv = gym.make("CoopPush-v0", preset="hard", max_cycles=3).unwrapped
+    par.reset(seed=4)
+    genv.reset(seed=4)
+    a = np.array([[0.3, -0.5], [-0.2, 0.9], [0.7, 0.1]], np.float32)
+    for _ in range(3):
+        _, _, _, trunc, infos = par.step({ag: a[i] for i, ag in enumerate(par.possible_agents)})
+        _, _, _, gtrunc, ginfo = genv.step(a.reshape(-1))
+        assert set(ginfo) == set(INFO_KEYS)
+        for i, ag in enumerate(par.possible_agents):
+            assert set(infos[ag]) == set(INFO_KEYS) | set(AGENT_INFO_KEYS)
+            for k in INFO_KEYS:
+                np.testing.assert_array_equal(infos[ag][k], ginfo[k])
+            assert infos[ag]["tangential_force"] == ginfo["tangential_forces"][i]
+            assert trunc[ag] == gtrunc
+    assert gtrunc and ginfo["friction_power"] <= 0.0
+
+
+def test_reset_options_set_the_friction_on_every_view() -> None:
+    """``reset(options=...)`` of the parallel, AEC and Gymnasium views sets the core's friction
+    parameters exactly (read back); the next reset without options draws again."""
+    opts = {"mu": 0.42, "mass_scale": 1.1, "mu_f_scale": 0.9}
+    par = coop_env.parallel_env(preset="hard")
+    aec = coop_env.env(preset="hard")
+    genv = gym.make("CoopPush-v0", preset="hard")
+    par.reset(seed=0, options=opts)
+    aec.reset(seed=0, options=opts)
+    genv.reset(seed=0, options=opts)
+    for core in (par.core, aec.unwrapped.core, genv.unwrapped.core):
+        fp = core.friction_params()
+        assert {k: fp[k][0] for k in opts} == opts
+        assert core.mass[0] == pytest.approx(1.1 * core.cfg.body.mass)
+    par.reset()
+    assert par.core.friction_params()["mu"][0] != 0.42
+    with pytest.warns(UserWarning, match="not used"):  # PettingZoo's API tests pass a placeholder
+        par.reset(options={"options": 1, "mu": 0.5})
+    assert par.core.friction_params()["mu"][0] == 0.5
+    with pytest.raises(ValueError, match="mu"):
+        par.reset(options={"mu": -1.0})
+    with pytest.raises(ValueError, match="bogus"):
+        genv.reset(options={"bogus": 1})
 
 
 def test_aec_view_and_state() -> None:

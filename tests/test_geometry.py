@@ -1,4 +1,4 @@
-"""Body, contacts and wrench matrices against the paper (eq. 38-42; DESIGN.md errata 1-2)."""
+"""Body, contacts and wrench matrices against the paper (eq. 38-42; docs/design.md, errata 1-2)."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
 """H-infinity design, neural approximator and sampled-data limits (paper Section III-A, eq. 5-35;
-DESIGN.md errata 3-8)."""
+errata 3-8 of docs/design.md)."""
 
 import numpy as np
 import pytest
@@ -162,7 +162,7 @@ def test_adaptation_sign_freeze_and_bounds():
 
 
 def test_sampling_limits_erratum_8():
-    # DESIGN.md: about 15 ms, 1.8 ms and 0.45 ms (2/|pole|)
+    # docs/design.md, erratum 8: about 15 ms, 1.8 ms and 0.45 ms (2/|pole|)
     for rho, h in zip(PAPER_RHOS, (0.0154, 0.00177, 0.000444)):
         assert abs(max_stable_period(rho) - h) / h < 0.01
     d = hinf_design(0.3)

@@ -1,4 +1,4 @@
-"""Physics properties (a)-(f) of issue 2: stiction, sliding, dissipation, quadrature accuracy,
+"""Physics properties (a)-(f) (docs/design.md, "Model"): stiction, sliding, dissipation, quadrature accuracy,
 coming to rest, and time-step convergence, at the default settings."""
 
 import numpy as np

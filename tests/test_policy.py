@@ -1,5 +1,5 @@
 """The planner as a policy: tracking, ablations, sampling refusal, no wind-up, batched and single
-env interfaces (baselines.policy; paper Section III-IV, DESIGN.md errata 4 and 8)."""
+env interfaces (baselines.policy; paper Section III-IV, docs/design.md, errata 4 and 8)."""
 
 import numpy as np
 import pytest
@@ -91,7 +91,7 @@ def test_refuses_rho_the_period_cannot_hold():
 
 def test_no_windup_under_force_limit():
     """f_max = 30 N, paper task, 15 s: frozen adaptation keeps Theta and the orientation error
-    bounded; the unprotected law winds up and the object ends up spinning (issue 3)."""
+    bounded; the unprotected law winds up and the object ends up spinning (docs/design.md, "Force limit")."""
     kw = dict(f_max=30.0, action_mode="normalized")
     prot = _run("baseline", 1, 15.0, seed=0, **kw)
     raw = _run("baseline", 1, 15.0, seed=0, policy_kw={"anti_windup": False}, **kw)

@@ -7,7 +7,7 @@ from train.cli import main
 
 
 def test_reproduction_periods_are_stable_with_margin():
-    # the longest candidate period keeping the 6 dB gain margin (DESIGN.md erratum 8)
+    # the longest candidate period keeping the 6 dB gain margin (docs/design.md, erratum 8)
     assert [reproduction_period(r) for r in (0.3, 0.1, 0.05)] == [0.005, 0.0005, 0.0002]
 
 

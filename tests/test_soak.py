@@ -1,4 +1,4 @@
-"""Soak: no NaN or inf in observations or rewards over 100k random-action steps (issue 2)."""
+"""Soak: no NaN or inf in observations or rewards over 100k random-action steps."""
 
 from __future__ import annotations
 

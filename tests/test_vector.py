@@ -88,6 +88,29 @@ def test_seed_list_and_reset_mask() -> None:
         vec.reset(seed=[1, 2])
 
 
+def test_reset_options_set_the_friction_of_the_reset_envs() -> None:
+    """Friction options reach the core (read back), for the masked envs only, as SyncVectorEnv
+    passes them to each env; unknown keys raise."""
+    vec, sync = make_pair(AutoresetMode.NEXT_STEP, preset="hard")
+    vec.reset(seed=2)
+    sync.reset(seed=2)
+    before = vec.core.friction_params()
+    mask = np.array([False, True, True, False])
+    opts = {"mu": 0.35, "mass_scale": 1.15}
+    o1, _ = vec.reset(options={"reset_mask": mask, **opts})
+    o2, _ = sync.reset(options={"reset_mask": mask.copy(), **opts})
+    np.testing.assert_array_equal(o1, o2)
+    fp = vec.core.friction_params()
+    assert fp["mu"].tolist() == [before["mu"][0], 0.35, 0.35, before["mu"][3]]
+    assert fp["mass_scale"][1:3].tolist() == [1.15, 1.15]
+    act = np.full((B, 6), 0.3, np.float32)
+    np.testing.assert_array_equal(vec.step(act)[0], sync.step(act)[0])
+    vec.reset(options={"mu": [0.31, 0.32, 0.33, 0.34]})  # one row per env
+    assert vec.core.friction_params()["mu"].tolist() == [0.31, 0.32, 0.33, 0.34]
+    with pytest.raises(ValueError, match="bogus"):
+        vec.reset(options={"bogus": 1})
+
+
 def test_env_i_matches_single_env_seeded_s_plus_i() -> None:
     vec = gym.make_vec("CoopPush-v0", num_envs=B, preset="hard")
     obs, _ = vec.reset(seed=20)
