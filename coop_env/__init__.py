@@ -1,7 +1,8 @@
 """coop-push: multi-agent dynamic cooperative pushing (PettingZoo / Gymnasium environments).
 
 Public interface (see README): ``parallel_env``, ``env``, ``raw_env``, the batched
-``CoopPushCore``, geometry helpers, and the Gymnasium ids ``CoopPush-v0`` registered on import.
+``CoopPushCore``, geometry helpers, and the registry entries made on import (``coop_env.registration``):
+Gymnasium ``CoopPush-v0`` and, on PettingZoo 1.27+, ``pettingzoo.make("parallel" | "aec", "coop_push/CoopPush-v0")``.
 """
 
 from . import coop_push_v0
@@ -30,16 +31,6 @@ __all__ = [
 ]
 
 
-def _register() -> None:
-    """Register the Gymnasium ids once (re-import or reload neither warns nor raises)."""
-    import gymnasium
+from .registration import register_envs as _register_envs
 
-    if "CoopPush-v0" not in gymnasium.registry:
-        gymnasium.register(
-            id="CoopPush-v0",
-            entry_point="coop_env.centralized:CoopPushCentralizedEnv",
-            vector_entry_point="coop_env.vector:CoopPushVectorEnv",
-        )
-
-
-_register()
+_register_envs()

@@ -105,7 +105,7 @@ def test_table_output_and_bad_arguments(capsys, monkeypatch):
     _no_coordination(monkeypatch)
     assert main(["bench", "--quick", "--seconds", "0.03", "--batch", "64"]) == 0
     out = capsys.readouterr().out
-    for text in ("ours", "core.step B=64", "scaling", "targets (issue 5)", "quadrature=12"):
+    for text in ("ours", "core.step B=64", "scaling", "targets", "quadrature=12"):
         assert text in out
     assert main(["bench", "--quick", "--batch", "0"]) == 2
     assert "--batch" in capsys.readouterr().err
@@ -134,7 +134,7 @@ def test_finger_contacts_scaling_configs():
 
 
 def test_ratios_and_targets_from_figures(monkeypatch):
-    """The driver's ratios are ours / peer and targets compare against issue 5's thresholds."""
+    """The driver's ratios are ours / peer and targets compare against the TARGETS thresholds."""
     def fig(per_s, **kw):
         return {"per_s": per_s, "median_per_s": per_s, "ms_per_call": 1.0, "calls": 6, **kw}
 
@@ -181,6 +181,7 @@ def test_peers_measured_when_installed(capsys, monkeypatch):
     mpe, vm = res["peers"]["mpe2_simple_spread"], res["peers"]["vmas_transport"]
     assert mpe is not None and vm is not None, res["errors"]
     assert _finite_positive(mpe["per_s"]) and mpe["agents"] == 3
+    assert mpe["scenario"] == bench.mpe2_simple_spread()[0] and mpe["version"]  # named in the JSON
     assert _finite_positive(vm["per_s"]) and vm["batch"] == 64
     by_threads = vm["per_s_by_torch_threads"]  # the ratio is against VMAS' better thread setting
     assert "1" in by_threads and vm["per_s"] == pytest.approx(max(by_threads.values()))
@@ -195,3 +196,29 @@ def test_profile_report_names_the_hot_paths():
     for text in ("parallel_env.step", "core.step B=64", "core.reset of 4 of 64 envs", "tottime"):
         assert text in rep
     assert "task_kernels.py" in rep  # the fused numba step kernel shows up in the step profiles
+
+
+def test_mpe2_scenario_follows_the_installed_release(monkeypatch):
+    """mpe2 1.2 has ``simple_spread_v4`` only, 1.1 ``simple_spread_v3`` only: the newest is used,
+    and the table names the release and the scenario."""
+    import types
+
+    v3, v4 = types.ModuleType("mpe2.simple_spread_v3"), types.ModuleType("mpe2.simple_spread_v4")
+    for name in [m for m in sys.modules if m == "mpe2" or m.startswith("mpe2.")]:  # a real mpe2 imported before
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "mpe2", types.ModuleType("mpe2"))  # not a package: submodules absent
+    monkeypatch.setitem(sys.modules, "mpe2.simple_spread_v3", v3)
+    assert bench.mpe2_simple_spread() == ("simple_spread_v3", v3)
+    monkeypatch.setitem(sys.modules, "mpe2.simple_spread_v4", v4)
+    assert bench.mpe2_simple_spread() == ("simple_spread_v4", v4)
+    monkeypatch.delitem(sys.modules, "mpe2.simple_spread_v3")
+    monkeypatch.delitem(sys.modules, "mpe2.simple_spread_v4")
+    with pytest.raises(ImportError, match="simple_spread_v4"):
+        bench.mpe2_simple_spread()
+    res = {"machine": {"cpus": 2, "cpu": "x", "python": "3", "numpy": "2", "numba": "0", "numba_threads": 2,
+                       "load_average_1min": 0.0},
+           "settings": {"batch": 64, "seconds": 0.1, "chunks": 3}, "ours": {}, "ratios": {}, "targets": {},
+           "errors": {}, "wall_seconds": 1.0,
+           "peers": {"mpe2_simple_spread": {"per_s": 4000.0, "ms_per_call": 0.25, "version": "1.2.0",
+                                            "scenario": "simple_spread_v4"}}}
+    assert "mpe2 1.2.0 simple_spread_v4 (N=3)" in bench.format_table(res)

@@ -1,6 +1,7 @@
 """``coop-push bench``: throughput of the environment, the batched core, the baseline policy and the
-coordination solver, optionally side by side with the peers MPE2 (``simple_spread_v3``) and VMAS
-(``transport``) in the same process run (issue 5).
+coordination solver, optionally side by side with the peers MPE2 (``simple_spread``: ``simple_spread_v3``
+on mpe2 <= 1.1, ``simple_spread_v4`` on mpe2 1.2+; the version and scenario are in the output) and
+VMAS (``transport``) in the same process run.
 
 Figures (steps per second unless stated):
 
@@ -12,7 +13,7 @@ Figures (steps per second unless stated):
   with its own autoreset;
 - ``baseline``: ``make_policy("baseline").act_batch`` + ``core.step`` on the batch (paper's wrench
   controller, eq. 34-37, and minimax force distribution, eq. 38-42);
-- ``coordination``: whatever ``baselines.coordination.benchmark(n, seed)`` reports (decisions/s);
+- ``coordination``: whatever ``train.bench_coordination.benchmark(n, seed)`` reports (decisions/s);
 - ``memory``: bytes of the core's arrays per environment, and the ``tracemalloc`` growth from
   B = 64 to B = 4096 per added environment;
 - ``scaling``: time per step call (of the loop with resets) against quadrature cells, fingers
@@ -47,9 +48,9 @@ import numpy as np
 import coop_env
 from coop_env import CoopPushCore, make_config
 
-#: issue 5 targets: figure -> (description, threshold); met when value >= threshold
+#: the performance targets: figure -> (description, threshold); met when value >= threshold
 TARGETS: dict[str, tuple[str, float]] = {
-    "parallel_env_vs_mpe2": ("parallel_env steps/s / mpe2 simple_spread_v3 steps/s", 10.0),
+    "parallel_env_vs_mpe2": ("parallel_env steps/s / mpe2 simple_spread steps/s", 10.0),
     "core_vs_vmas": ("core env-steps/s / VMAS transport env-steps/s (same B)", 1.0),
     "vector_env_vs_vmas": ("vector env env-steps/s / VMAS transport env-steps/s (same B)", 1.0),
     "baseline_env_steps_per_s": ("baseline policy + core env-steps/s at B", 20_000.0),
@@ -63,6 +64,8 @@ BATCHES = (1, 64, 1024, 4096)
 CHUNKS = 3
 PARALLEL_WARM = 128
 BENCH_INSTALL_HINT = "pip install -e .[bench]"
+#: MPE2's simple_spread modules, newest first (mpe2 1.2 renamed v3 to v4: termination on success)
+MPE2_SPREAD_MODULES = ("simple_spread_v4", "simple_spread_v3")
 
 __all__ = ["add_arguments", "run", "run_benchmarks", "time_rate", "finger_contacts"]
 
@@ -236,12 +239,12 @@ def bench_baseline(B: int, seconds: float, seed: int = 0) -> dict[str, Any]:
 
 
 def bench_coordination(n: int, seed: int = 0, quick: bool = False) -> dict[str, Any]:
-    """``baselines.coordination.benchmark(n, seed)``: minimax force distribution (eq. 37-42)
+    """``train.bench_coordination.benchmark(n, seed)``: minimax force distribution (eq. 37-42)
     decisions/s, fast solver batched (B = n) and one at a time, and the cvxpy reference."""
-    mod = importlib.import_module("baselines.coordination")
+    mod = importlib.import_module("train.bench_coordination")
     fn = getattr(mod, "benchmark", None)
     if fn is None:
-        raise ImportError("baselines.coordination has no benchmark(n, seed)")
+        raise ImportError("train.bench_coordination has no benchmark(n, seed)")
     kw: dict[str, int] = {}
     if quick:
         params = inspect.signature(fn).parameters
@@ -314,12 +317,26 @@ def bench_scaling(B: int, seconds: float, quick: bool = False) -> dict[str, list
 
 
 # ----------------------------------------------------------------------------- peers
-def bench_mpe2(seconds: float, seed: int = 0) -> dict[str, Any]:
-    """MPE2 ``simple_spread_v3.parallel_env(N=3, continuous_actions=True)`` steps/s (defaults
-    otherwise: max_cycles=25, so it resets every 25 steps, as ours does on done)."""
-    from mpe2 import simple_spread_v3
+def mpe2_simple_spread() -> tuple[str, Any]:
+    """(module name, module) of the newest ``simple_spread_vN`` the installed mpe2 has (v4 on 1.2+,
+    v3 before); ``ImportError`` when mpe2 or both modules are missing."""
+    import mpe2
 
-    env = simple_spread_v3.parallel_env(N=3, continuous_actions=True)
+    for name in MPE2_SPREAD_MODULES:
+        try:
+            return name, importlib.import_module(f"mpe2.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"mpe2.{name}":
+                raise
+    raise ImportError(f"mpe2 {getattr(mpe2, '__version__', '?')} has none of {MPE2_SPREAD_MODULES}")
+
+
+def bench_mpe2(seconds: float, seed: int = 0) -> dict[str, Any]:
+    """MPE2 ``simple_spread_vN.parallel_env(N=3, continuous_actions=True)`` steps/s, vN = v4 on mpe2
+    1.2+ and v3 before (defaults otherwise: max_cycles=25, so it resets every 25 steps, as ours does
+    on done)."""
+    scenario, module = mpe2_simple_spread()
+    env = module.parallel_env(N=3, continuous_actions=True)
     env.reset(seed=seed)
     agents = list(env.possible_agents)
     for k, a in enumerate(agents):
@@ -335,7 +352,7 @@ def bench_mpe2(seconds: float, seed: int = 0) -> dict[str, Any]:
 
     r = time_rate(step, seconds, warmup=5)
     env.close()
-    return _figure(r, agents=len(agents), version=_version("mpe2"))
+    return _figure(r, agents=len(agents), version=_version("mpe2"), scenario=scenario)
 
 
 def bench_vmas(B: int, seconds: float, seed: int = 0) -> dict[str, Any]:
@@ -424,7 +441,7 @@ def _log(verbose: bool, msg: str) -> None:
 
 
 def _coord_rates(c: dict[str, Any] | None) -> tuple[float | None, float | None]:
-    """(batched decisions/s, cvxpy decisions/s) of ``baselines.coordination.benchmark``."""
+    """(batched decisions/s, cvxpy decisions/s) of ``train.bench_coordination.benchmark``."""
     if not c:
         return None, None
     return c.get("fast_batched_per_s"), c.get("cvxpy_per_s")
@@ -466,7 +483,7 @@ def run_benchmarks(batch: int = 4096, seconds: float = 1.0, peers: bool = False,
 
     peer: dict[str, Any] = {}
     if peers:
-        _log(verbose, "peer mpe2 simple_spread_v3 ...")
+        _log(verbose, "peer mpe2 simple_spread ...")
         peer["mpe2_simple_spread"] = _try(errors, "mpe2_simple_spread",
                                           lambda: bench_mpe2(seconds, seed))
         _log(verbose, f"peer vmas transport B={batch} ...")
@@ -559,8 +576,9 @@ def format_table(res: dict[str, Any]) -> str:
                      f"{mem['step_transient_bytes_per_env']:>10.0f} bytes")
     if p:
         lines += ["", "peers"]
-        row("mpe2 simple_spread_v3 (N=3)", p.get("mpe2_simple_spread"), "steps/s",
-            "mpe2_simple_spread")
+        mp = p.get("mpe2_simple_spread")
+        row("mpe2 " + (f"{mp['version']} {mp['scenario']}" if mp else "simple_spread") + " (N=3)", mp,
+            "steps/s", "mpe2_simple_spread")
         row(f"vmas transport B={B} (cpu)", p.get("vmas_transport"), "env-steps/s", "vmas_transport")
         vm = p.get("vmas_transport")
         if vm is not None:
@@ -582,7 +600,7 @@ def format_table(res: dict[str, Any]) -> str:
         lines += ["", "ratios (ours / peer)"]
         lines += [f"  {k:<34} {'n/a' if v is None else format(v, '.3g'):>10}"
                   for k, v in res["ratios"].items()]
-    lines += ["", "targets (issue 5)"]
+    lines += ["", "targets"]
     for t in res["targets"].values():
         mark = "n/a" if t["met"] is None else ("MET" if t["met"] else "not met")
         val = "n/a" if t["value"] is None else f"{t['value']:.3g}"
@@ -652,7 +670,7 @@ def _stdout_to_stderr() -> Iterator[None]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--peers", action="store_true",
-                        help=f"also measure mpe2 simple_spread_v3 and VMAS transport "
+                        help=f"also measure mpe2 simple_spread (v3 or v4) and VMAS transport "
                              f"(`{BENCH_INSTALL_HINT}`)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quick", action="store_true",
@@ -664,9 +682,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", action="store_true",
                         help="print cProfile hot spots of parallel_env.step, core.step and core.reset "
                              "instead")
+    from .bench_train import add_train_bench_arguments  # the --train section
+
+    add_train_bench_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "train", False):  # training throughput and time to the planner's tracking
+        from .bench_train import run_train_cmd
+
+        return run_train_cmd(args)
     batch = args.batch if args.batch is not None else (256 if args.quick else 4096)
     seconds = args.seconds if args.seconds is not None else (0.1 if args.quick else 1.0)
     if batch < 1:

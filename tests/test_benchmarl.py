@@ -1,0 +1,111 @@
+"""BenchMARL task coop_push/<task> (skipped without benchmarl): MAPPO and IPPO run a few iterations
+from Python and from BenchMARL's command line, the metrics reach the csv logs, bad configs are refused."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("benchmarl")
+pytest.importorskip("hydra")
+
+from benchmarl.environments import task_config_registry  # noqa: E402
+
+from coop_env import benchmarl_task as bt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+#: a tiny on-policy run: 2 iterations of 200 frames (4 envs x 50 steps), 2 evaluation episodes
+TINY = dict(max_n_iters=2, max_n_frames=None, on_policy_collected_frames_per_batch=200,
+            on_policy_n_envs_per_worker=4, on_policy_n_minibatch_iters=1, on_policy_minibatch_size=100,
+            evaluation_interval=200, evaluation_episodes=2, loggers=["csv"], render=False,
+            create_json=False, checkpoint_at_end=False)
+LOGGED = ("collection_info_pos_err", "collection_info_max_normal", "collection_info_max_normal_max",
+          "collection_fingers_info_normal_force")
+EVAL_LOGGED = ("eval_info_rms_pos_err", "eval_info_peak_normal", "eval_info_mean_max_normal")
+
+
+def _scalars(folder: Path) -> dict[str, list[float]]:
+    out = {}
+    for f in folder.rglob("scalars/*.csv"):
+        with open(f) as fh:
+            out[f.stem] = [float(row[1]) for row in csv.reader(fh) if row]
+    return out
+
+
+def _check_logged(folder: Path, names: tuple[str, ...], iters: int) -> dict[str, list[float]]:
+    sc = _scalars(folder)
+    for name in names:
+        assert name in sc, f"{name} not logged; logged: {sorted(sc)}"
+        assert len(sc[name]) == iters and all(math.isfinite(v) for v in sc[name]), (name, sc[name])
+    return sc
+
+
+def test_tasks_registered_and_bad_configs_refused():
+    bt.register()
+    bt.register()  # idempotent
+    assert task_config_registry["coop_push/circle"] is bt.CoopPushTask.CIRCLE
+    task = bt.CoopPushTask.LINE.get_from_yaml()
+    assert task.config["max_cycles"] == 500 and task.group_map(None) == {"fingers": ["finger_0", "finger_1",
+                                                                                    "finger_2"]}
+    with pytest.raises(ValueError, match="f_max"):
+        bt.CoopPushTask.LINE.get_task({"f_max": -1.0})
+    with pytest.raises(ValueError, match="tsak"):
+        bt.CoopPushTask.LINE.get_task({"tsak": "circle"})
+    with pytest.raises(ValueError, match="'task' is not"):
+        bt.CoopPushTask.LINE.get_task({"task": "circle"})
+    with pytest.raises(ValueError, match="algorithm"):
+        bt.make_experiment("qmx")
+
+
+@pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
+def test_python_experiment_logs_finite_metrics(algorithm, tmp_path):
+    exp = bt.make_experiment(algorithm, "line", task_config={"max_cycles": 50}, save_folder=str(tmp_path), **TINY)
+    assert exp.group_map == {"fingers": ["finger_0", "finger_1", "finger_2"]}
+    assert exp.state_spec is not None and exp.state_spec["state"].shape == (22,)  # 16 + 2N
+    exp.run()
+    assert exp.n_iters_performed == 2 and exp.total_frames == 400
+    _check_logged(Path(exp.folder_name), LOGGED + EVAL_LOGGED, iters=2)
+
+
+def _hydra_value(v) -> str:
+    if v is None or isinstance(v, bool):
+        return {None: "null", True: "true", False: "false"}[v]
+    return "[" + ",".join(map(str, v)) + "]" if isinstance(v, list) else str(v)
+
+
+def test_benchmarl_command_line(tmp_path):
+    """``python -m benchmarl.run algorithm=mappo task=coop_push/line`` via the Hydra plugin."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    base = [sys.executable, "-m", "benchmarl.run", "algorithm=mappo", "task=coop_push/line"]
+    exp = [f"experiment.{k}={_hydra_value(v)}" for k, v in TINY.items() if k != "max_n_iters"]
+    proc = subprocess.run([*base, "task.max_cycles=50", "experiment.max_n_iters=1", *exp,
+                           f"experiment.save_folder={tmp_path}"], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    _check_logged(tmp_path, LOGGED, iters=1)
+
+
+def test_hydra_task_config_checked():
+    """The command line's config path (Hydra compose + BenchMARL's loader) refuses bad values and
+    unknown keys, naming the key."""
+    from benchmarl.hydra_config import load_task_config_from_hydra
+    from hydra import compose, initialize_config_module
+    from hydra.errors import ConfigCompositionException
+
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))  # the Hydra plugin (hydra_plugins/) of a source checkout
+    with initialize_config_module(config_module="benchmarl.conf", version_base=None):
+        cfg = compose("config", overrides=["algorithm=mappo", "task=coop_push/figure8", "task.quadrature=6"])
+        task = load_task_config_from_hydra(cfg.task, "coop_push/figure8")
+        assert task.name == "FIGURE8" and task.config["quadrature"] == 6
+        bad = compose("config", overrides=["algorithm=mappo", "task=coop_push/line", "task.f_max=-3"])
+        with pytest.raises(ValueError, match="f_max must be a positive"):
+            load_task_config_from_hydra(bad.task, "coop_push/line")
+        with pytest.raises(ConfigCompositionException, match="tsak"):
+            compose("config", overrides=["algorithm=mappo", "task=coop_push/line", "task.tsak=1"])
