@@ -14,7 +14,13 @@ and ``act(observations, state)``, deterministic actions (the Gaussian mean, clip
 Loading reads ``config.json`` with ``json.load`` and the network weights from ``model.zip``
 with ``torch.load(weights_only=True)`` (SB3's ``load_from_zip_file(load_data=False)``), and the
 observation-normalisation statistics from ``normalization.npz`` with ``allow_pickle=False``:
-nothing in a checkpoint is unpickled or executed.
+nothing in a checkpoint is unpickled or executed. The files come from the run's last complete
+checkpoint (:func:`train.checkpoint.latest`: weights and statistics of the same step).
+
+An RLlib run directory (written by :mod:`train.rllib`, ``"framework": "rllib"`` in its
+``config.json``) loads through :func:`train.rllib.load_rllib_policy` instead: RLlib's
+``RLModule.from_checkpoint`` unpickles, so only trusted RLlib checkpoints may be loaded (a
+warning says so on every load).
 """
 
 from __future__ import annotations
@@ -233,11 +239,9 @@ class TrainedPolicy:
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     """``config.json`` of a run directory (plain JSON)."""
-    p = Path(run_dir) / "config.json"
-    if not p.is_file():
-        raise ValueError(f"{run_dir} is not a training run directory (no config.json)")
-    with open(p) as f:
-        return json.load(f)
+    from .checkpoint import read_meta
+
+    return read_meta(run_dir)
 
 
 def load_policy(run_dir: str | Path, config: EnvConfig | None = None, num_envs: int = 1,
@@ -251,8 +255,10 @@ def load_policy(run_dir: str | Path, config: EnvConfig | None = None, num_envs: 
     run trained with other ``reward_weights`` (same dynamics and observations; for comparing
     reward designs on the same episodes).
     """
+    from .checkpoint import latest
+
     run_dir = Path(run_dir)
-    meta = read_run_config(run_dir)
+    meta, ckpt = latest(run_dir)  # the last complete checkpoint: weights and statistics of one step
     saved = meta["env_config"]
     if config is None:
         config = make_config(**saved)
@@ -265,24 +271,29 @@ def load_policy(run_dir: str | Path, config: EnvConfig | None = None, num_envs: 
             raise ValueError(f"checkpoint {run_dir} was trained on a different env config; "
                              f"differing keys {diff} ({detail})")
     tc = meta["training"]
+    if tc.get("framework") == "rllib":
+        from .rllib import load_rllib_policy
+
+        return load_rllib_policy(meta, ckpt, config, num_envs, name=meta.get("name", run_dir.name))
     mode = tc["mode"]
     N = config.n_fingers
     obs_dim, state_dim = 18 + N, 16 + 2 * N
     odim = {"shared": obs_dim, "centralized": N * obs_dim, "ctde": obs_dim + state_dim}[mode]
-    adim = 2 * N if mode == "centralized" else 2
+    from .wrench import action_dim, make_trained_policy  # finger actions or the learned wrench
+
+    adim = action_dim(tc, N)
     obs_space = spaces.Box(-np.inf, np.inf, shape=(odim,), dtype=np.float32)
     act_space = spaces.Box(-1.0, 1.0, shape=(adim,), dtype=np.float32)
     net = build_sb3_policy(mode, obs_space, act_space, tc["net_arch"], tc["activation"],
                            tc["log_std_init"], obs_dim)
-    _, params, _ = load_from_zip_file(run_dir / "model.zip", device="cpu", load_data=False)
+    _, params, _ = load_from_zip_file(ckpt / "model.zip", device="cpu", load_data=False)
     net.load_state_dict(params["policy"])
     net.set_training_mode(False)
     obs_norm = None
-    npz = run_dir / "normalization.npz"
+    npz = ckpt / "normalization.npz"
     if tc.get("norm_obs", True):
         with np.load(npz, allow_pickle=False) as z:
             obs_norm = {"obs_mean": z["obs_mean"], "obs_var": z["obs_var"],
                         "clip_obs": float(z["clip_obs"]), "epsilon": float(z["epsilon"])}
-    return TrainedPolicy(net, mode, config, num_envs, obs_norm, tc.get("residual", False),
-                         tc.get("residual_scale", 0.5), core=core, base_policy=base_policy,
-                         name=meta.get("name", run_dir.name))
+    return make_trained_policy(net, tc, config, num_envs, obs_norm, core=core, base_policy=base_policy,
+                               name=meta.get("name", run_dir.name))
