@@ -200,3 +200,30 @@ def test_centralized_slots_match_gymnasium_env():
     s2, r2, _, _ = v.step(a[None])
     np.testing.assert_allclose(s2[0], o2, rtol=1e-6)
     assert r2[0] == pytest.approx(r, rel=1e-6)
+
+
+def test_stagger_cuts_only_the_first_episodes_at_random_lengths():
+    T, M = 12, 16
+    venv = CoopPushVecEnv(M, mode="centralized", seed=5, stagger=True, max_cycles=T, termination=None)
+    check_vecenv(venv, n_steps=3)
+    venv.seed(5)
+    venv.reset()
+    ends: list[list[int]] = [[] for _ in range(M)]
+    for t in range(1, 3 * T + 1):
+        _, _, dones, infos = venv.step(np.zeros((M, 6), np.float32))
+        for i in np.flatnonzero(dones):
+            assert infos[i]["TimeLimit.truncated"] and "terminal_observation" in infos[i]
+            ends[i].append(t)
+    first = [e[0] for e in ends]
+    assert len(set(first)) > 4 and min(first) >= 1 and max(first) <= T  # spread over the episode
+    for e in ends:  # afterwards: full episodes of max_cycles steps
+        assert all(b - a == T for a, b in zip(e, e[1:], strict=False))
+    # the same seed gives the same cuts; without stagger every env runs max_cycles steps
+    again = CoopPushVecEnv(M, mode="centralized", seed=5, stagger=True, max_cycles=T, termination=None)
+    again.reset()
+    np.testing.assert_array_equal(again._cut, first)
+    plain = CoopPushVecEnv(M, mode="centralized", seed=5, max_cycles=T, termination=None)
+    plain.reset()
+    for t in range(1, T + 1):
+        _, _, dones, _ = plain.step(np.zeros((M, 6), np.float32))
+        assert dones.all() == (t == T) and dones.any() == (t == T)

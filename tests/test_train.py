@@ -10,21 +10,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from coop_env import CoopPushCore, make_config
 from train.cli import main
+from train.config import TrainConfig
 from train.policies import config_diff, load_policy
-from train.ppo import DEFAULTS, train
+from train.ppo import train
 
 CFG = dict(task="circle", preset="pressure", max_cycles=60)
 
 
 def tiny(mode, residual=False, **kw):
-    tc = dict(DEFAULTS)
-    tc.update(mode=mode, residual=residual, seed=1, timesteps=512, n_envs=2, n_steps=64,
-              n_minibatches=2, n_epochs=2, eval_freq=256, eval_episodes=2, checkpoint_freq=256,
-              net_arch=[16, 16])
-    if residual:
-        tc["log_std_init"] = tc["residual_log_std_init"]
-    tc.update(kw)
-    return tc
+    return TrainConfig(**{**dict(mode=mode, residual=residual, seed=1, timesteps=512, n_envs=2,
+                                 n_steps=64, n_minibatches=2, n_epochs=2, eval_freq=256,
+                                 eval_episodes=2, checkpoint_freq=256, net_arch=[16, 16]), **kw})
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +133,7 @@ def test_signal_writes_checkpoint_and_resume_reaches_total(tmp_path):
     load_policy(d, cfg)
     meta2 = train(cfg, meta["training"], d, resume=True, progress_bar=False, verbose=0)
     assert not meta2["interrupted"]
-    rollout = tc["n_envs"] * tc["n_steps"]
+    rollout = tc.n_envs * tc.n_steps
     assert 1024 <= meta2["timesteps_done"] < 1024 + rollout
     rows2 = (d / "eval_log.csv").read_text().splitlines()
     assert rows2[: len(rows)] == rows and len(rows2) > len(rows)  # log kept and continued
@@ -151,9 +147,13 @@ def test_signal_writes_checkpoint_and_resume_reaches_total(tmp_path):
 
 def test_train_rejects_bad_config(tmp_path):
     with pytest.raises(ValueError, match="seed"):
-        train(make_config(**CFG), tiny("shared", seed=-1), tmp_path / "x", verbose=0)
+        tiny("shared", seed=-1)
     with pytest.raises(ValueError, match="mode"):
-        train(make_config(**CFG), tiny("nope"), tmp_path / "y", verbose=0)
+        tiny("nope")
+    bad = tiny("shared").to_dict()
+    bad["seed"] = -1
+    with pytest.raises(ValueError, match="seed"):
+        train(make_config(**CFG), bad, tmp_path / "x", verbose=0)
 
 
 def test_ctde_actor_reads_only_own_observation(runs):
@@ -171,3 +171,35 @@ def test_ctde_actor_reads_only_own_observation(runs):
         np.testing.assert_array_equal(net._predict(x, deterministic=True).numpy(),
                                       net._predict(y, deterministic=True).numpy())
         assert not th.allclose(net.predict_values(x), net.predict_values(y))  # critic sees it
+
+
+def test_lean_rollouts_equal_sb3_rollouts():
+    """LeanPPO's vectorised rollout collection (batched time-limit bootstrap) fills the rollout
+    buffer exactly as SB3's PPO does, truncations included."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from train.ppo import _lean_ppo_class
+    from train.sb3_vec import CoopPushVecEnv
+
+    cfg = make_config(**{**CFG, "max_cycles": 10, "termination": None})
+    buffers = []
+    for cls in (PPO, _lean_ppo_class()):
+        venv = VecNormalize(VecMonitor(CoopPushVecEnv(4, config=cfg, mode="shared", seed=3)))
+        model = cls("MlpPolicy", venv, n_steps=25, batch_size=50, seed=3, device="cpu",
+                    policy_kwargs=dict(net_arch=[8]))
+        model._setup_learn(100, CallbackList([]))
+        cb = CallbackList([])
+        cb.init_callback(model)
+        assert model.collect_rollouts(model.env, cb, model.rollout_buffer, 25)
+        buffers.append(model.rollout_buffer)
+        assert len(model.ep_info_buffer) == 4 * 3 * 2  # 2 episodes of 10 steps in 25, per slot
+    a, b = buffers
+    for k in ("observations", "actions", "values", "log_probs", "episode_starts"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+    # the bootstrapped values come from one batched forward pass instead of one per slot: the
+    # same numbers up to float32 rounding of the matrix products
+    for k in ("rewards", "returns", "advantages"):
+        np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-6, err_msg=k)
+    assert a.episode_starts[10].all() and a.episode_starts[20].all()  # two time-limit truncations

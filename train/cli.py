@@ -19,6 +19,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("train.evaluate", "evaluate a policy on the fixed evaluation seeds"),
     "train": ("train.ppo", "train PPO (shared, centralized, ctde; --residual)"),
     "compare": ("train.report", "compare run directories against the baseline (table, plots)"),
+    "pareto": ("train.pareto", "sweep the force weight: tracking vs force of the learned methods"),
+    "rllib": ("train.rllib", "train RLlib PPO (shared, independent) locally or on a Ray cluster"),
+    "sweep": ("train.sweep", "a grid of trainings as Ray Tune trials, then the comparison report"),
 }
 
 

@@ -18,61 +18,13 @@ import time
 import traceback
 import warnings
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
-from coop_env.presets import PRESETS
-from coop_env.trajectories import TASKS
-
-
-def _float_or_none(s: str) -> float | None:
-    return None if s.lower() in ("none", "inf") else float(s)
-
-
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """Configuration flags shared by ``check`` and ``render`` (see ``coop_env.make_config``)."""
-    g = parser.add_argument_group("environment configuration")
-    g.add_argument("--task", choices=TASKS, default=None, help="reference trajectory")
-    g.add_argument("--preset", choices=PRESETS, default=None, help="friction randomisation")
-    g.add_argument("--f-max", type=_float_or_none, default=argparse.SUPPRESS, metavar="N",
-                   help="largest normal force in N ('none': unbounded, needs --action-mode force)")
-    g.add_argument("--mu-f", type=float, default=None, help="finger friction coefficient")
-    g.add_argument("--control-dt", type=float, default=None, help="control period (s)")
-    g.add_argument("--physics-dt", type=float, default=None, help="physics step (s)")
-    g.add_argument("--max-cycles", type=int, default=None, help="episode length (steps)")
-    g.add_argument("--action-mode", choices=("normalized", "force"), default=None)
-    g.add_argument("--no-termination", action="store_true", help="termination=None")
-    g.add_argument("--config", default=None, metavar="JSON",
-                   help="further keywords as a JSON object or a path to a .json file "
-                        "(body, contacts, reward_weights, termination, ...)")
-
-
-def config_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    """The ``make_config`` keywords given on the command line (unset flags are left out)."""
-    cfg: dict[str, Any] = {}
-    if args.config:
-        text = Path(args.config).read_text() if os.path.isfile(args.config) else args.config
-        try:
-            extra = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--config must be a JSON object or a .json file: {exc}") from exc
-        if not isinstance(extra, dict):
-            raise ValueError(f"--config must be a JSON object, got {type(extra).__name__}")
-        cfg.update(extra)
-    for key in ("task", "preset", "mu_f", "control_dt", "physics_dt", "max_cycles",
-                "action_mode"):
-        value = getattr(args, key, None)
-        if value is not None:
-            cfg[key] = value
-    if hasattr(args, "f_max"):
-        cfg["f_max"] = args.f_max
-    if getattr(args, "no_termination", False):
-        cfg["termination"] = None
-    return cfg
+from coop_env.config import add_env_arguments, env_kwargs_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_config_arguments(parser)
+    add_env_arguments(parser)  # every keyword of coop_env.config.FIELDS
     parser.add_argument("--cycles", type=int, default=200,
                         help="steps per episode in the API tests (default 200)")
     parser.add_argument("--show", action="store_true",
@@ -118,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     if not getattr(args, "show", False):
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     try:
-        config = config_from_args(args)
+        config = env_kwargs_from_args(args)
         import coop_env
 
         coop_env.make_config(**config)  # configuration errors: one clear message, no checks

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from train.cmd_env import add_config_arguments, config_from_args
+from coop_env.config import add_env_arguments, env_kwargs_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_config_arguments(parser)
+    add_env_arguments(parser, exclude=("render_pressure",))  # --pressure below
     parser.add_argument("--policy", choices=("random", "zero"), default="random",
                         help="random: uniform actions from the seeded action space; zero: all "
                              "actions 0 (half of F_max along each normal, no tangential force)")
@@ -84,7 +84,7 @@ def render_video(config: dict, out: Path, policy: str = "random", seconds: float
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     try:
-        n = render_video(config_from_args(args), out, args.policy, args.seconds, args.seed,
+        n = render_video(env_kwargs_from_args(args), out, args.policy, args.seconds, args.seed,
                          args.fps, args.pressure)
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}")

@@ -1,12 +1,14 @@
 """``coop-push demo``: the main job. Baseline and ablations, brief PPO, one report.
 
-With no arguments, on 2 CPU cores in about 6 minutes (5.5 min measured):
+With no arguments, on 2 CPU cores in a few minutes (the wall clock is printed and written into
+the report):
 
 1. evaluates the paper's planner (``baseline``) and its ablations (``pd-lp``: no neural
    adaptation; ``qp``: minimum-sum-of-squares instead of the minimax LP; ``oracle``: true friction,
    an upper bound) on the fixed evaluation seeds;
-2. trains PPO briefly in the centralized and shared (per-agent, one policy for all fingers)
-   modes, and a shared-mode residual policy on top of the planner;
+2. trains PPO briefly (the default recipe of :class:`train.config.TrainConfig`) in the
+   centralized and shared (per-agent, one policy for all fingers) modes, and a shared-mode
+   residual policy on top of the planner;
 3. evaluates everything on the same seeds and writes ``runs/demo/report.md`` with the table
    (IQM with 95 % bootstrap intervals, probability of improvement over the baseline) and plots,
    prints the table and says where the report is.
@@ -26,36 +28,52 @@ tenth of the default; ``--timesteps`` overrides the per-run budget.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import time
 from pathlib import Path
 
+from baselines.policy import POLICY_NAMES
+from coop_env.config import add_env_arguments, env_config_from_args
+
+from .config import TrainConfig
+
 BUDGETS = {
-    # per-run environment steps, evaluation episodes, n_envs, n_steps, eval points
-    "tiny": {"timesteps": 2048, "episodes": 4, "n_envs": 4, "n_steps": 64, "bootstrap": 200},
-    "small": {"timesteps": 100_000, "episodes": 16, "n_envs": 16, "n_steps": 256,
-              "bootstrap": 1000},
-    "default": {"timesteps": 1_000_000, "episodes": 32, "n_envs": 16, "n_steps": 256,
-                "bootstrap": 2000},
+    # per-run environment steps, evaluation episodes, TrainConfig changes, bootstrap replicates
+    "tiny": {"timesteps": 2048, "episodes": 4, "train": {"n_envs": 4, "n_steps": 64,
+                                                         "n_minibatches": 2, "n_epochs": 2},
+             "bootstrap": 200},
+    "small": {"timesteps": 100_000, "episodes": 16, "train": {}, "bootstrap": 1000},
+    "default": {"timesteps": 1_000_000, "episodes": 32, "train": {}, "bootstrap": 2000},
 }
 #: (run name, mode, residual, share of the budget)
 DEMO_RUNS = (("centralized", "centralized", False, 1.0), ("shared", "shared", False, 1.0),
              ("shared-residual", "shared", True, 0.5))
-ANALYTIC = ("baseline", "pd-lp", "qp", "oracle")
+#: the planner policies evaluated beside PPO (all of ``baselines.policy.POLICY_NAMES``)
+ANALYTIC = POLICY_NAMES
+
+
+def demo_train_config(budget: str, mode: str, residual: bool, seed: int, timesteps: int,
+                      episodes: int) -> TrainConfig:
+    """The :class:`TrainConfig` of one demo run: the default recipe with the budget's changes,
+    evaluated five times on ``min(episodes, 16)`` validation episodes, checkpointed at the end."""
+    b = BUDGETS[budget]
+    tc = TrainConfig.recipe("fast", mode=mode, residual=residual, seed=seed, **b["train"])
+    n = max(timesteps, tc.n_envs * tc.n_steps)
+    return dataclasses.replace(tc, timesteps=n, eval_freq=max(n // 5, tc.n_envs),
+                               eval_episodes=min(episodes, 16), checkpoint_freq=n)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from .ppo import add_env_arguments
-
     parser.add_argument("--budget", choices=tuple(BUDGETS), default="default",
-                        help="tiny (tests, seconds), small (~1 min), default (~6 min on 2 cores)")
+                        help="tiny (tests, seconds), small (a tenth of the default budget), default")
     parser.add_argument("--timesteps", type=int, default=None,
                         help="environment steps per PPO run (overrides the budget)")
     parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes")
     parser.add_argument("--seed", type=int, default=0, help="training and evaluation seed")
     parser.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
-    add_env_arguments(parser)
+    add_env_arguments(parser, only=("task", "preset", "f_max", "max_cycles", "force_weight"))
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -76,7 +94,7 @@ def _clear_previous(run_dir: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .evaluate import format_table
-    from .ppo import DEFAULTS, env_config_from_args, train
+    from .ppo import train
     from .report import compare
 
     t0 = time.time()
@@ -92,15 +110,10 @@ def run(args: argparse.Namespace) -> int:
           flush=True)
     runs = []
     for i, (name, mode, residual, share) in enumerate(DEMO_RUNS, start=1):
-        n = max(int(steps * share), b["n_envs"] * b["n_steps"])
-        print(f"[{i}/{total}] training PPO {name} for {n} environment steps ...", flush=True)
-        tc = dict(DEFAULTS)
-        tc.update(mode=mode, residual=residual, seed=int(args.seed), timesteps=n,
-                  n_envs=b["n_envs"], n_steps=b["n_steps"],
-                  eval_freq=max(n // 5, b["n_envs"]), eval_episodes=min(episodes, 16),
-                  checkpoint_freq=n)
-        if residual:
-            tc["log_std_init"] = tc["residual_log_std_init"]
+        tc = demo_train_config(args.budget, mode, residual, int(args.seed), int(steps * share),
+                               episodes)
+        print(f"[{i}/{total}] training PPO {name} for {tc.timesteps} environment steps ...",
+              flush=True)
         run_dir = out / "runs" / name
         _clear_previous(run_dir)
         train(cfg, tc, run_dir, progress_bar=not args.no_progress, verbose=1,

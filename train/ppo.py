@@ -1,37 +1,51 @@
 """``coop-push train``: PPO (Stable-Baselines3) in shared, centralized or CTDE mode, optionally
-residual on the paper's planner.
+residual on the paper's planner, with finger actions or (centralized) the object wrench.
 
-Reads top to bottom: parse -> build the training VecEnv (:class:`train.sb3_vec.CoopPushVecEnv`
-wrapped in ``VecMonitor`` and ``VecNormalize``) and a separate evaluation VecEnv seeded from a
-disjoint range -> PPO -> ``learn`` with evaluation, checkpoint and stop callbacks -> checkpoint.
+Reads top to bottom: parse (:class:`train.config.TrainConfig`, env flags from
+:mod:`coop_env.config`) -> build the training VecEnv (:class:`train.sb3_vec.CoopPushVecEnv` on one
+batched core, wrapped in ``VecMonitor`` and ``VecNormalize``) -> ``LeanPPO`` (SB3 PPO) -> ``learn`` with
+the evaluation and checkpoint callbacks -> checkpoint.
 
 Budget: ``--timesteps`` counts *environment* steps (control periods of one simulated
 environment), the same for every mode. SB3 counts slot steps, so in ``shared`` and ``ctde``
 modes SB3's ``num_timesteps`` is ``N`` times larger (one sample per agent); both are stored.
 
-Defaults and where they come from:
+The default recipe (``--recipe fast``, every setting documented in :class:`train.config.TrainConfig`)
+is massively parallel PPO in the Brax / Isaac Gym / rl_games style on the one batched core: 128
+environments x 32-step rollouts (4096 samples per update), 4 minibatches of 1024, 5 epochs,
+learning rate 1e-3. ``--recipe legacy`` is the earlier MAPPO-style recipe (16 environments x 256
+steps, 8 minibatches of 512, 10 epochs, learning rate 3e-4). The rest of the PPO core (gamma
+0.99, gae_lambda 0.95, clip 0.2, vf_coef 0.5, max_grad_norm 0.5, ent_coef 0) is the PPO paper's
+MuJoCo setting (Schulman et al. 2017, Table 3), which is also SB3's; observation and reward
+normalisation (``VecNormalize``, clip 10) is rl-baselines3-zoo's ``normalize: true``. Why these
+numbers: the learner (forward and backward passes of the two 128x128 networks) is the cost of
+training on CPU, so the update work per sample (epochs, and minibatch size, since small
+minibatches use the CPU less well) sets the throughput; but on this task fewer gradient steps
+per sample also learn less per sample (single-seed pilots: with 2048-sample minibatches at
+learning rate 3e-4 the error was still 16 times the planner's at 300k environment steps, where
+the legacy recipe had nearly reached it; 64-wide networks trailed the legacy curve throughout).
+The default
+halves the passes and doubles the minibatch of the legacy recipe and raises the learning rate to
+compensate; ``coop-push bench --train --recipes fast legacy --curves PNG`` shows both recipes'
+learning curves against environment steps and wall clock.
 
-- PPO core (lr 3e-4, n_epochs 10, gamma 0.99, gae_lambda 0.95, clip 0.2, vf_coef 0.5,
-  max_grad_norm 0.5, ent_coef 0): the PPO paper's MuJoCo settings (Schulman et al. 2017,
-  Table 3), which are also SB3's and rl-baselines3-zoo's continuous-control defaults.
-- Observation and reward normalisation (``VecNormalize``, clip 10): rl-baselines3-zoo's
-  ``normalize: true`` for MuJoCo-like continuous control.
-- 16 parallel environments, 256 steps each per rollout, 8 minibatches per epoch: the MAPPO
-  recipe (Yu et al. 2022, "The Surprising Effectiveness of PPO in Cooperative Multi-Agent
-  Games": many parallel rollouts, few large minibatches, parameter sharing, 10 epochs on MPE).
-  The minibatch size follows from the rollout size: ``16 * 256 * slots_per_env / 8``.
-- Network: two hidden layers of 128 (tanh) for actor and critic (between SB3's 64x64 and the
-  zoo's 256x256 for MuJoCo; MAPPO uses 64-wide recurrent or MLP nets). Gaussian policy with
-  state-independent ``log_std`` initialised to -0.5 (std 0.6; -1.0 in residual mode, so early
-  exploration does not swamp the planner's action). Residual action scale 0.5.
-- Horizon: gamma 0.99 looks about 100 control steps (1 s) ahead; episodes are 500 steps.
+SB3 overhead removed (profiled with cProfile; see ``coop-push bench --train``):
+``LeanPPO`` collects rollouts like SB3's ``OnPolicyAlgorithm.collect_rollouts`` but
+bootstraps the value of all time-limit truncated slots in one batched call instead of one
+forward pass per slot, and skips the per-slot Python loops of the episode-info buffer on steps
+where no episode ended; evaluation on the held-out validation seeds runs our evaluation protocol
+once (no second pass through SB3's ``EvalCallback``) and its time is kept out of the training
+wall clock (``train_wall_s`` in ``eval_log.csv``); Adam runs fused (one kernel for all parameters;
+SB3's default loops over the parameter tensors, measured 4-10x slower per optimizer step);
+torch runs ``torch_threads`` threads (1).
 
 Checkpoints (``--out DIR``): ``model.zip`` (SB3), ``vecnormalize.pkl`` (SB3's VecNormalize
 pickle, for SB3 users), ``normalization.npz`` (the same statistics as plain arrays, what we load),
-``config.json`` (env config ``cfg.to_dict()``, training config, versions, timesteps done),
-``eval_log.csv`` (periodic evaluation on held-out seeds with the DESIGN.md metrics),
-``evaluations.npz`` (SB3 ``EvalCallback``), ``tb/`` (TensorBoard). SIGINT/SIGTERM stop the
-training at the next step and write the checkpoint; ``--resume DIR`` continues to the stored total
+``config.json`` (env config ``cfg.to_dict()``, training config ``TrainConfig.to_dict()``,
+versions, timesteps done), ``eval_log.csv`` (periodic evaluation on held-out seeds with the
+metrics of docs/design.md), ``evaluations.npz`` (the ``EvalCallback`` layout: ``timesteps``,
+``results``, ``ep_lengths``), ``tb/`` (TensorBoard). SIGINT/SIGTERM stop the training at the
+next step and write the checkpoint; ``--resume DIR`` continues to the stored total
 (``reset_num_timesteps=False``, same TensorBoard run). Resuming rebuilds PPO from ``config.json``
 and loads weights with ``torch.load(weights_only=True)``; nothing is unpickled.
 """
@@ -44,135 +58,46 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from coop_env import EnvConfig, make_config
+from coop_env.config import add_env_arguments, env_config_from_args
 
-MODES = ("shared", "centralized", "ctde")
-#: training seeds must be below this; validation (EvalCallback) and test seeds live above it
-TRAIN_SEED_LIMIT = 1_000_000
-VALIDATION_SEED_BASE = 10_000_000_000
+from .config import (
+    MODES,
+    TRAIN_SEED_LIMIT,
+    VALIDATION_SEED_BASE,
+    TrainConfig,
+    add_train_arguments,
+    train_config_from_args,
+    validation_seeds,
+)
 
-DEFAULTS: dict[str, Any] = {
-    "timesteps": 500_000,
-    "n_envs": 16,
-    "n_steps": 256,
-    "n_minibatches": 8,
-    "n_epochs": 10,
-    "learning_rate": 3e-4,
-    "gamma": 0.99,
-    "gae_lambda": 0.95,
-    "clip_range": 0.2,
-    "ent_coef": 0.0,
-    "vf_coef": 0.5,
-    "max_grad_norm": 0.5,
-    "net_arch": [128, 128],
-    "activation": "tanh",
-    "log_std_init": -0.5,
-    "residual_log_std_init": -1.0,
-    "residual_scale": 0.5,
-    "norm_obs": True,
-    "norm_reward": True,
-    "eval_freq": 50_000,
-    "eval_episodes": 16,
-    "checkpoint_freq": 100_000,
-}
-
-__all__ = ["add_arguments", "run", "train", "env_config_from_args", "validation_seeds",
-           "DEFAULTS", "MODES"]
-
-
-def validation_seeds(seed: int, n: int) -> list[int]:
-    """Held-out per-episode seeds for periodic evaluation during training (disjoint from the
-    training seeds, which are below ``TRAIN_SEED_LIMIT``, and from :func:`train.evaluate.
-    evaluation_seeds`)."""
-    return [VALIDATION_SEED_BASE + 1000 * int(seed) + k for k in range(n)]
-
-
-def add_env_arguments(parser: argparse.ArgumentParser, defaults_none: bool = False) -> None:
-    """``--task --preset --f-max --max-cycles`` (shared by train, evaluate and demo)."""
-    d = (lambda v: None) if defaults_none else (lambda v: v)
-    parser.add_argument("--task", default=d("circle"), help="reference task (default circle)")
-    parser.add_argument("--preset", default=d("pressure"),
-                        help="friction randomisation preset (default pressure)")
-    parser.add_argument("--f-max", type=float, default=d(30.0), help="finger force limit (N)")
-    parser.add_argument("--max-cycles", type=int, default=d(500), help="episode length in steps")
-
-
-def env_config_from_args(args: argparse.Namespace) -> EnvConfig:
-    kw = {}
-    for k in ("task", "preset", "f_max", "max_cycles"):
-        v = getattr(args, k, None)
-        if v is not None:
-            kw[k] = v
-    fw = getattr(args, "force_weight", None)
-    if fw is not None:
-        kw["reward_weights"] = {"force": fw}
-    return make_config(**kw)
+__all__ = ["add_arguments", "run", "train", "run_dir_name", "MODES", "TRAIN_SEED_LIMIT",
+           "VALIDATION_SEED_BASE", "validation_seeds"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--mode", choices=MODES, default="shared",
-                        help="shared (per-agent, one policy), centralized, or ctde")
-    parser.add_argument("--residual", action="store_true",
-                        help="learn a correction added to the baseline planner's action")
-    parser.add_argument("--timesteps", type=int, default=None,
-                        help=f"environment steps to train (default {DEFAULTS['timesteps']})")
-    parser.add_argument("--seed", type=int, default=0, help="training seed (0 <= S < 1e6)")
-    parser.add_argument("--n-envs", type=int, default=DEFAULTS["n_envs"],
-                        help="parallel simulated environments")
+    add_train_arguments(parser)
     add_env_arguments(parser)
-    parser.add_argument("--force-weight", type=float, default=None,
-                        help="reward weight of max_i F_in / f_max (env default 0.2)")
-    parser.add_argument("--out", default=None, help="run directory (default runs/MODE-TASK-PRESET-sS)")
-    parser.add_argument("--resume", default=None, metavar="DIR",
-                        help="continue the run in DIR to its stored total number of steps")
-    parser.add_argument("--n-steps", type=int, default=DEFAULTS["n_steps"])
-    parser.add_argument("--n-minibatches", type=int, default=DEFAULTS["n_minibatches"])
-    parser.add_argument("--n-epochs", type=int, default=DEFAULTS["n_epochs"])
-    parser.add_argument("--lr", type=float, default=DEFAULTS["learning_rate"])
-    parser.add_argument("--gamma", type=float, default=DEFAULTS["gamma"])
-    parser.add_argument("--ent-coef", type=float, default=DEFAULTS["ent_coef"])
-    parser.add_argument("--net-arch", default=",".join(map(str, DEFAULTS["net_arch"])),
-                        help="hidden layer sizes, comma separated")
-    parser.add_argument("--no-norm-reward", action="store_true", help="no reward normalisation")
-    parser.add_argument("--eval-freq", type=int, default=DEFAULTS["eval_freq"],
-                        help="evaluate every this many environment steps (0: never)")
-    parser.add_argument("--eval-episodes", type=int, default=DEFAULTS["eval_episodes"])
-    parser.add_argument("--checkpoint-freq", type=int, default=DEFAULTS["checkpoint_freq"],
-                        help="write the checkpoint every this many environment steps")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--quiet", action="store_true", help="print less")
+    g = parser.add_argument_group("run")
+    g.add_argument("--out", default=None,
+                   help="run directory (default runs/MODE[-wrench][-residual]-TASK-PRESET-sSEED)")
+    g.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR to its stored total number of steps "
+                        "(or to --timesteps)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g.add_argument("--quiet", action="store_true", help="print less")
 
 
-def training_config_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    tc = dict(DEFAULTS)
-    tc.update(mode=args.mode, residual=bool(args.residual), seed=int(args.seed),
-              n_envs=int(args.n_envs), n_steps=int(args.n_steps),
-              n_minibatches=int(args.n_minibatches), n_epochs=int(args.n_epochs),
-              learning_rate=float(args.lr), gamma=float(args.gamma),
-              ent_coef=float(args.ent_coef), norm_reward=not args.no_norm_reward,
-              eval_freq=int(args.eval_freq), eval_episodes=int(args.eval_episodes),
-              checkpoint_freq=int(args.checkpoint_freq),
-              net_arch=[int(x) for x in str(args.net_arch).split(",") if x.strip()])
-    tc["timesteps"] = DEFAULTS["timesteps"] if args.timesteps is None else int(args.timesteps)
-    tc["log_std_init"] = tc["residual_log_std_init"] if tc["residual"] else DEFAULTS["log_std_init"]
-    return tc
-
-
-def _validate(tc: dict[str, Any]) -> None:
-    if tc["mode"] not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {tc['mode']!r}")
-    if not 0 <= tc["seed"] < TRAIN_SEED_LIMIT:
-        raise ValueError(f"seed must be in [0, {TRAIN_SEED_LIMIT}), got {tc['seed']}")
-    for k in ("timesteps", "n_envs", "n_steps", "n_minibatches", "n_epochs", "eval_episodes"):
-        if tc[k] < 1:
-            raise ValueError(f"{k} must be positive, got {tc[k]}")
-    if not tc["net_arch"]:
-        raise ValueError("net_arch must list at least one hidden layer size")
+def run_dir_name(tc: TrainConfig, cfg: EnvConfig) -> str:
+    """Default run directory: ``runs/MODE[-wrench][-residual]-TASK-PRESET-sSEED``."""
+    return (f"runs/{tc.mode}{'-wrench' if tc.action == 'wrench' else ''}"
+            f"{'-residual' if tc.residual else ''}-{cfg.task}-{cfg.preset}-s{tc.seed}")
 
 
 def _versions() -> dict[str, str]:
@@ -221,26 +146,24 @@ def _obs_norm_dict(vn) -> dict[str, Any]:
 
 
 def save_checkpoint(out: Path, model, venv, meta: dict[str, Any], slots_per_env: int) -> None:
-    """Write model.zip, vecnormalize.pkl, normalization.npz and config.json atomically-ish
-    (each file written to a temporary name, then renamed)."""
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.tmp.zip")
-    (out / "model.tmp.zip").replace(out / "model.zip")
-    venv.save(str(out / "vecnormalize.tmp.pkl"))
-    (out / "vecnormalize.tmp.pkl").replace(out / "vecnormalize.pkl")
-    np.savez(out / "normalization.tmp.npz", obs_mean=venv.obs_rms.mean, obs_var=venv.obs_rms.var,
-             obs_count=np.float64(venv.obs_rms.count), ret_mean=venv.ret_rms.mean,
-             ret_var=venv.ret_rms.var, ret_count=np.float64(venv.ret_rms.count),
-             clip_obs=np.float64(venv.clip_obs), clip_reward=np.float64(venv.clip_reward),
-             epsilon=np.float64(venv.epsilon))
-    (out / "normalization.tmp.npz").replace(out / "normalization.npz")
-    meta = dict(meta)
-    meta["sb3_num_timesteps"] = int(model.num_timesteps)
-    meta["timesteps_done"] = int(model.num_timesteps) // slots_per_env
-    meta["saved_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    with open(out / "config.tmp.json", "w") as f:
-        json.dump(meta, f, indent=2)
-    (out / "config.tmp.json").replace(out / "config.json")
+    """Write model.zip, vecnormalize.pkl, normalization.npz and config.json as one whole
+    checkpoint (:func:`train.checkpoint.commit`: a kill at any moment leaves the last complete
+    one loadable)."""
+    from .checkpoint import commit
+
+    def write(d: Path) -> None:
+        model.save(d / "model.zip")
+        venv.save(str(d / "vecnormalize.pkl"))
+        np.savez(d / "normalization.npz", obs_mean=venv.obs_rms.mean, obs_var=venv.obs_rms.var,
+                 obs_count=np.float64(venv.obs_rms.count), ret_mean=venv.ret_rms.mean,
+                 ret_var=venv.ret_rms.var, ret_count=np.float64(venv.ret_rms.count),
+                 clip_obs=np.float64(venv.clip_obs), clip_reward=np.float64(venv.clip_reward),
+                 epsilon=np.float64(venv.epsilon))
+
+    meta.update(sb3_num_timesteps=int(model.num_timesteps),
+                timesteps_done=int(model.num_timesteps) // slots_per_env)
+    commit(out, write, meta, meta["timesteps_done"],
+           top_level=("model.zip", "vecnormalize.pkl", "normalization.npz"))
 
 
 def _load_normalization(venv, path: Path) -> None:
@@ -251,161 +174,233 @@ def _load_normalization(venv, path: Path) -> None:
         venv.ret_rms.count = float(z["ret_count"])
 
 
-def train(env_cfg: EnvConfig, tc: dict[str, Any], out: str | Path, resume: bool = False,
-          progress_bar: bool = True, verbose: int = 1, name: str | None = None,
-          callbacks: list | None = None) -> dict[str, Any]:
-    """Train (or resume, when ``resume``) a PPO run in ``out``; returns the final ``config.json``
-    contents. ``tc`` is the training config (see :data:`DEFAULTS` and
-    :func:`training_config_from_args`); ``callbacks``: extra SB3 callbacks."""
-    import torch
+_CLASSES: dict[str, type] = {}
+
+
+def _lean_ppo_class() -> type:
+    """``LeanPPO``, built on first use (SB3 and torch are imported lazily)."""
+    if "LeanPPO" in _CLASSES:
+        return _CLASSES["LeanPPO"]
+    import torch as th
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import (
-        BaseCallback,
-        CallbackList,
-        EvalCallback,
-    )
+    from stable_baselines3.common.utils import obs_as_tensor
+
+    class LeanPPO(PPO):
+        """SB3 PPO whose rollout collection does per step what SB3's does, vectorised: one
+        batched value bootstrap for all time-limit truncated slots (SB3: one forward pass each,
+        and on the batched core all environments of a batch truncate at the same step), the
+        episode-info buffer updated from the finished slots only. Box actions, no SDE."""
+
+        def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+            assert self._last_obs is not None, "No previous observation was provided"
+            self.policy.set_training_mode(False)
+            n_steps = 0
+            rollout_buffer.reset()
+            callback.on_rollout_start()
+            low, high = self.action_space.low, self.action_space.high
+            while n_steps < n_rollout_steps:
+                with th.no_grad():
+                    actions, values, log_probs = self.policy(obs_as_tensor(self._last_obs, self.device))
+                actions = actions.cpu().numpy()
+                new_obs, rewards, dones, infos = env.step(np.clip(actions, low, high))
+                self.num_timesteps += env.num_envs
+                callback.update_locals(locals())
+                if not callback.on_step():
+                    return False
+                n_steps += 1
+                if dones.any():
+                    ids = np.flatnonzero(dones)
+                    self._update_info_buffer([infos[i] for i in ids], dones[ids])
+                    trunc = [i for i in ids if infos[i].get("TimeLimit.truncated", False)
+                             and infos[i].get("terminal_observation") is not None]
+                    if trunc:
+                        term_obs = np.stack([infos[i]["terminal_observation"] for i in trunc])
+                        with th.no_grad():
+                            v = self.policy.predict_values(obs_as_tensor(term_obs, self.device))
+                        rewards[trunc] += self.gamma * v.cpu().numpy().reshape(-1).astype(rewards.dtype)
+                rollout_buffer.add(self._last_obs, actions, rewards, self._last_episode_starts,
+                                   values, log_probs)
+                self._last_obs = new_obs
+                self._last_episode_starts = dones
+            with th.no_grad():
+                values = self.policy.predict_values(obs_as_tensor(new_obs, self.device))
+            rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+            callback.update_locals(locals())
+            callback.on_rollout_end()
+            return True
+
+    _CLASSES["LeanPPO"] = LeanPPO
+    return LeanPPO
+
+
+def train(env_cfg: EnvConfig, tc: TrainConfig | dict[str, Any], out: str | Path, resume: bool = False,
+          progress_bar: bool = True, verbose: int = 1, name: str | None = None,
+          callbacks: list | None = None,
+          stop_when: Callable[[dict[str, Any]], bool] | None = None) -> dict[str, Any]:
+    """Train (or resume, when ``resume``) a PPO run in ``out``; returns the final ``config.json``
+    contents. ``tc``: a :class:`train.config.TrainConfig` (a dict is read with
+    :meth:`TrainConfig.from_dict`); ``callbacks``: extra SB3 callbacks; ``stop_when(row)``: called
+    with each ``eval_log.csv`` row, training stops (and checkpoints) when it returns True."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from .evaluate import aggregate, evaluate_policy_on_seeds
-    from .policies import ACTIVATIONS, CTDEPolicy, TrainedPolicy
-    from .sb3_vec import CoopPushVecEnv
+    from .policies import ACTIVATIONS, CTDEPolicy
+    from .wrench import make_trained_policy, vec_env_class
 
-    _validate(tc)
+    tc = TrainConfig.from_dict(tc) if isinstance(tc, dict) else tc
+    tc.validate()
     out = Path(out)
-    torch.set_num_threads(1)  # measured faster than 2 threads for these small MLPs on 2 cores
-    mode = tc["mode"]
+    torch.set_num_threads(tc.torch_threads)
+    mode = tc.mode
     meta: dict[str, Any]
     done_env_steps = 0
     if resume:
         with open(out / "config.json") as f:
             meta = json.load(f)
         done_env_steps = int(meta["timesteps_done"])
+        meta["training"] = tc.to_dict()
     else:
-        meta = {"name": name or out.name, "env_config": env_cfg.to_dict(), "training": tc,
+        meta = {"name": name or out.name, "env_config": env_cfg.to_dict(), "training": tc.to_dict(),
                 "versions": _versions(), "timesteps_done": 0, "sb3_num_timesteps": 0,
-                "wall_clock_s": 0.0, "interrupted": False,
+                "wall_clock_s": 0.0, "train_wall_s": 0.0, "interrupted": False,
                 "started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    seed = int(tc["seed"])
+    seed = tc.seed
     # episodes after a resume come from a fresh stream (still in the training seed range)
     run_seed = seed if not resume else int(
         np.random.SeedSequence([seed, done_env_steps]).generate_state(1)[0]) % TRAIN_SEED_LIMIT
     set_random_seed(run_seed)
-    scale = tc["residual_scale"]
-    venv0 = CoopPushVecEnv(tc["n_envs"], config=env_cfg, mode=mode, residual=tc["residual"],
-                           residual_scale=scale, seed=run_seed)
+    VecCls = vec_env_class(tc)  # finger actions, or the wrench of train/wrench.py
+    venv0 = VecCls(tc.n_envs, config=env_cfg, mode=mode, residual=tc.residual,
+                   residual_scale=tc.residual_scale, seed=run_seed, stagger=tc.stagger)
     spe = venv0.slots_per_env
-    venv = VecNormalize(VecMonitor(venv0), norm_obs=tc["norm_obs"], norm_reward=tc["norm_reward"],
-                        gamma=tc["gamma"], clip_obs=10.0)
-    eval_venv = None
-    if tc["eval_freq"] > 0:
-        eval_core = CoopPushVecEnv(tc["eval_episodes"], config=env_cfg, mode=mode,
-                                   residual=tc["residual"], residual_scale=scale,
-                                   seed=VALIDATION_SEED_BASE + seed, fixed_seed=True)
-        eval_venv = VecNormalize(VecMonitor(eval_core), training=False, norm_obs=tc["norm_obs"],
-                                 norm_reward=False, clip_obs=10.0)
-    rollout = tc["n_envs"] * spe * tc["n_steps"]
-    batch_size = max(1, rollout // tc["n_minibatches"])
-    policy_kwargs = dict(net_arch=dict(pi=tc["net_arch"], vf=tc["net_arch"]),
-                         activation_fn=ACTIVATIONS[tc["activation"]],
-                         log_std_init=tc["log_std_init"])
+    venv = VecNormalize(VecMonitor(venv0), norm_obs=tc.norm_obs, norm_reward=tc.norm_reward,
+                        gamma=tc.gamma, clip_obs=tc.clip_obs)
+    # SB3's Adam (eps 1e-5), fused: one kernel for all parameters instead of a loop over tensors
+    policy_kwargs = dict(net_arch=dict(pi=list(tc.net_arch), vf=list(tc.net_arch)),
+                         activation_fn=ACTIVATIONS[tc.activation], log_std_init=tc.log_std,
+                         optimizer_kwargs=dict(eps=1e-5, fused=True))
     policy: Any = "MlpPolicy"
     if mode == "ctde":
         policy = CTDEPolicy
         policy_kwargs["actor_obs_dim"] = venv0.obs_dim
-    model = PPO(policy, venv, learning_rate=tc["learning_rate"], n_steps=tc["n_steps"],
-                batch_size=batch_size, n_epochs=tc["n_epochs"], gamma=tc["gamma"],
-                gae_lambda=tc["gae_lambda"], clip_range=tc["clip_range"], ent_coef=tc["ent_coef"],
-                vf_coef=tc["vf_coef"], max_grad_norm=tc["max_grad_norm"],
-                policy_kwargs=policy_kwargs, tensorboard_log=str(out / "tb"), seed=run_seed,
-                verbose=0, device="cpu")
+    model = _lean_ppo_class()(
+        policy, venv, learning_rate=tc.learning_rate, n_steps=tc.n_steps,
+        batch_size=tc.batch_size(spe), n_epochs=tc.n_epochs, gamma=tc.gamma,
+        gae_lambda=tc.gae_lambda, clip_range=tc.clip_range, ent_coef=tc.ent_coef,
+        vf_coef=tc.vf_coef, max_grad_norm=tc.max_grad_norm, policy_kwargs=policy_kwargs,
+        tensorboard_log=str(out / "tb"), seed=run_seed, verbose=0, device="cpu")
     if resume:
-        model.set_parameters(str(out / "model.zip"), exact_match=True, device="cpu")
+        from .checkpoint import latest
+
+        ckpt = latest(out)[1]  # the last complete checkpoint (model + statistics of one step)
+        model.set_parameters(str(ckpt / "model.zip"), exact_match=True, device="cpu")
         model.num_timesteps = int(meta["sb3_num_timesteps"])
-        _load_normalization(venv, out / "normalization.npz")
-    total_env_steps = int(tc["timesteps"])
-    total_sb3 = total_env_steps * spe
+        _load_normalization(venv, ckpt / "normalization.npz")
+    total_sb3 = tc.timesteps * spe
     remaining = total_sb3 - model.num_timesteps
     meta["interrupted"] = False
     out.mkdir(parents=True, exist_ok=True)
     if remaining <= 0:
         if verbose:
-            print(f"{out}: already at {meta['timesteps_done']} of {total_env_steps} steps")
+            print(f"{out}: already at {meta['timesteps_done']} of {tc.timesteps} steps")
         return meta
 
     eval_log = out / "eval_log.csv"
-    val_seeds = validation_seeds(seed, tc["eval_episodes"])
-
-    def metrics_eval() -> dict[str, float]:
-        pol = TrainedPolicy(model.policy, mode, env_cfg, len(val_seeds),
-                            obs_norm=_obs_norm_dict(venv) if tc["norm_obs"] else None,
-                            residual=tc["residual"], residual_scale=scale)
-        model.policy.set_training_mode(False)
-        eps = evaluate_policy_on_seeds(pol, env_cfg, val_seeds)["episodes"]
-        return {k: v["mean"] for k, v in aggregate(eps, bootstrap=0).items()}
-
+    val_seeds = validation_seeds(seed, tc.eval_episodes)
     t_start = time.time()
     wall0 = float(meta.get("wall_clock_s", 0.0))
+    train0 = float(meta.get("train_wall_s", meta.get("wall_clock_s", 0.0)))
+    eval_time = [0.0]  # seconds spent evaluating in this call (kept out of train_wall_s)
 
-    class Metrics(BaseCallback):
-        """After each EvalCallback evaluation: DESIGN.md metrics on the validation seeds."""
+    def clocks() -> tuple[float, float]:
+        now = time.time() - t_start
+        return wall0 + now, train0 + now - eval_time[0]
 
-        def _on_step(self) -> bool:
-            m = metrics_eval()
-            ev = self.parent
-            row = {"env_steps": self.num_timesteps // spe, "sb3_timesteps": self.num_timesteps,
-                   "wall_clock_s": round(wall0 + time.time() - t_start, 2),
-                   "eval_return_sb3": float(ev.last_mean_reward), **m}
-            new = not eval_log.exists()
-            with open(eval_log, "a", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(row))
-                if new:
-                    w.writeheader()
-                w.writerow(row)
-            for k in ("rms_pos_err", "rms_theta_err", "mean_max_normal", "success", "return"):
-                self.logger.record(f"eval/{k}", m[k])
-            return True
+    def evaluate_now(step: int) -> dict[str, Any]:
+        t0 = time.time()
+        wall, train_wall = clocks()
+        pol = make_trained_policy(model.policy, tc, env_cfg, len(val_seeds),
+                                  obs_norm=_obs_norm_dict(venv) if tc.norm_obs else None)
+        model.policy.set_training_mode(False)
+        eps = evaluate_policy_on_seeds(pol, env_cfg, val_seeds, traces=False)["episodes"]
+        m = {k: v["mean"] for k, v in aggregate(eps, bootstrap=0).items()}
+        row = {"env_steps": step, "sb3_timesteps": step * spe, "wall_clock_s": round(wall, 2),
+               "train_wall_s": round(train_wall, 2), **m}
+        new = not eval_log.exists()
+        with open(eval_log, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(row))
+            if new:
+                w.writeheader()
+            w.writerow(row)
+        _append_evaluations(out / "evaluations.npz", step * spe, [e["return"] for e in eps],
+                            [e["length"] for e in eps])
+        eval_time[0] += time.time() - t0
+        return row
 
     class Control(BaseCallback):
-        """Stops on a signal and writes periodic checkpoints."""
+        """Periodic evaluation (every ``eval_freq`` env steps) and checkpoints; stops on a
+        signal or when ``stop_when`` says so."""
 
         def __init__(self, stop: _Stop):
             super().__init__()
             self.stop = stop
-            self.next_ckpt = model.num_timesteps + tc["checkpoint_freq"] * spe
+            self.next_ckpt = model.num_timesteps + tc.checkpoint_freq * spe
+            self.next_eval = model.num_timesteps + tc.eval_freq * spe if tc.eval_freq else None
+            self.done = False
 
         def _on_step(self) -> bool:
-            if self.stop.requested:
+            if self.stop.requested or self.done:
                 return False
+            if self.next_eval is not None and self.num_timesteps >= self.next_eval:
+                self.next_eval += tc.eval_freq * spe
+                row = evaluate_now(self.num_timesteps // spe)
+                for k in ("rms_pos_err", "rms_theta_err", "mean_max_normal", "success", "return"):
+                    self.logger.record(f"eval/{k}", row[k])
+                if stop_when is not None and stop_when(row):
+                    self.done = True
             if self.num_timesteps >= self.next_ckpt:
-                self.next_ckpt += tc["checkpoint_freq"] * spe
-                meta["wall_clock_s"] = wall0 + time.time() - t_start
+                self.next_ckpt += tc.checkpoint_freq * spe
+                meta["wall_clock_s"], meta["train_wall_s"] = clocks()
                 save_checkpoint(out, model, venv, meta, spe)
-            return True
+            return not self.done
 
     with _Stop() as stop:
-        cbs: list[BaseCallback] = [Control(stop), *(callbacks or [])]
-        if eval_venv is not None:
-            cbs.append(EvalCallback(
-                eval_venv, n_eval_episodes=tc["eval_episodes"] * spe,
-                eval_freq=max(1, tc["eval_freq"] // tc["n_envs"]), log_path=str(out),
-                deterministic=True, verbose=0, callback_after_eval=Metrics()))
+        control = Control(stop)
+        cbs: list[BaseCallback] = [control, *(callbacks or [])]
         if verbose:
-            print(f"training {meta['name']}: mode={mode} residual={tc['residual']} "
-                  f"task={env_cfg.task} preset={env_cfg.preset} seed={seed} "
-                  f"steps {model.num_timesteps // spe}->{total_env_steps} -> {out}", flush=True)
+            print(f"training {meta['name']}: mode={mode} action={tc.action} residual={tc.residual} "
+                  f"task={env_cfg.task} preset={env_cfg.preset} seed={seed} n_envs={tc.n_envs} "
+                  f"n_steps={tc.n_steps} steps {model.num_timesteps // spe}->{tc.timesteps} -> {out}",
+                  flush=True)
         model.learn(remaining, callback=CallbackList(cbs), tb_log_name="PPO",
                     reset_num_timesteps=not resume, progress_bar=progress_bar)
         meta["interrupted"] = bool(stop.requested)
         meta["signal"] = stop.signal
-        meta["wall_clock_s"] = wall0 + time.time() - t_start
+        meta["stopped_early"] = bool(control.done)
+        meta["wall_clock_s"], meta["train_wall_s"] = clocks()
         save_checkpoint(out, model, venv, meta, spe)
     if verbose:
         state = "interrupted" if meta["interrupted"] else "done"
         print(f"{state}: {model.num_timesteps // spe} environment steps "
-              f"({meta['wall_clock_s']:.0f} s); checkpoint in {out}", flush=True)
+              f"({meta['wall_clock_s']:.0f} s, {meta['train_wall_s']:.0f} s training); "
+              f"checkpoint in {out}", flush=True)
     with open(out / "config.json") as f:
         return json.load(f)
+
+
+def _append_evaluations(path: Path, timestep: int, returns: list[float], lengths: list[int]) -> None:
+    """``evaluations.npz`` in SB3 ``EvalCallback``'s layout, one row per evaluation."""
+    ts, res, lens = [], [], []
+    if path.exists():
+        with np.load(path, allow_pickle=False) as z:
+            ts, res, lens = list(z["timesteps"]), list(z["results"]), list(z["ep_lengths"])
+    ts.append(timestep)
+    res.append(np.asarray(returns, float))
+    lens.append(np.asarray(lengths, int))
+    np.savez(path, timesteps=np.asarray(ts), results=np.asarray(res), ep_lengths=np.asarray(lens))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -423,20 +418,16 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.resume)
         with open(out / "config.json") as f:
             meta = json.load(f)
-        tc = meta["training"]
-        if args.timesteps is not None:
-            tc["timesteps"] = int(args.timesteps)
-            meta["training"] = tc
-            with open(out / "config.json", "w") as f:
-                json.dump(meta, f, indent=2)
+        tc = TrainConfig.from_dict(meta["training"])
+        if getattr(args, "timesteps", None) is not None:
+            tc.timesteps = int(args.timesteps)
         cfg = make_config(**meta["env_config"])
         res = train(cfg, tc, out, resume=True, progress_bar=not args.no_progress,
                     verbose=0 if args.quiet else 1)
     else:
         cfg = env_config_from_args(args)
-        tc = training_config_from_args(args)
-        out = Path(args.out or (f"runs/{tc['mode']}{'-residual' if tc['residual'] else ''}-"
-                                f"{cfg.task}-{cfg.preset}-s{tc['seed']}"))
+        tc = train_config_from_args(args)
+        out = Path(args.out or run_dir_name(tc, cfg))
         if (out / "config.json").exists():
             raise SystemExit(f"{out} already holds a run; use --resume {out} or another --out")
         res = train(cfg, tc, out, progress_bar=not args.no_progress,

@@ -4,13 +4,14 @@ One core with ``M`` environments is stepped at once (no ``M`` separate env objec
 SuperSuit); its ``M x N`` agents are laid out on SB3 "slots" according to ``mode``:
 
 - ``shared``: ``M * N`` slots, slot ``k`` = env ``k // N``, agent ``k % N``; slot observation the
-  agent's own observation ``(18 + N,)`` (the agent one-hot is part of it); slot action ``(2,)``.
-- ``centralized``: ``M`` slots; all agents' observations concatenated ``(N (18 + N),)``; action
+  agent's own observation ``(obs_dim(N),)`` (``coop_env.layout``; the agent one-hot is part of it);
+  slot action ``(2,)``.
+- ``centralized``: ``M`` slots; all agents' observations concatenated ``(N obs_dim(N),)``; action
   ``(2 N,)`` = agent 0's ``(a_n, a_t)``, then agent 1's, ...
-- ``ctde``: ``M * N`` slots as ``shared``; slot observation ``[own observation (18 + N), global
-  state core.state() (16 + 2 N)]``; slot action ``(2,)``.
+- ``ctde``: ``M * N`` slots as ``shared``; slot observation ``[own observation (obs_dim(N)),
+  global state core.state() (state_dim(N))]``; slot action ``(2,)``.
 
-In ``ctde`` mode the actor only reads the first ``18 + N`` entries of the slot observation (see
+In ``ctde`` mode the actor only reads the first ``obs_dim(N)`` entries of the slot observation (see
 :class:`train.policies.CTDEPolicy`); the critic reads all of it (MAPPO-style centralized
 value function, decentralised execution).
 
@@ -55,6 +56,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 from coop_env import CoopPushCore, EnvConfig, make_config
+from coop_env.layout import agent_names, obs_dim, state_dim
 
 MODES = ("shared", "centralized", "ctde")
 
@@ -86,7 +88,8 @@ class CoopPushVecEnv(VecEnv):
 
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "shared",
                  residual: bool = False, residual_scale: float = 0.5, seed: int | None = None,
-                 fixed_seed: bool = False, baseline_policy: Any = None, **kwargs: Any):
+                 fixed_seed: bool = False, baseline_policy: Any = None, stagger: bool = False,
+                 **kwargs: Any):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -106,9 +109,9 @@ class CoopPushVecEnv(VecEnv):
         self.core = CoopPushCore(int(num_envs), config=cfg)
         self.n_sim_envs = M = int(num_envs)
         self.n_agents = N = cfg.n_fingers
-        self.agents = [f"finger_{i}" for i in range(N)]
-        self.obs_dim = self.core.obs_dim
-        self.state_dim = self.core.state_dim
+        self.agents = agent_names(N)
+        self.obs_dim = obs_dim(N)
+        self.state_dim = state_dim(N)
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
         self.render_mode = None
@@ -124,6 +127,9 @@ class CoopPushVecEnv(VecEnv):
         self._slot_attrs: dict[str, list[Any]] = {}
         self._seed = None if seed is None else int(seed)
         self.fixed_seed = bool(fixed_seed)
+        self.stagger = bool(stagger)
+        self._ep_len = np.zeros(M, dtype=np.int64)
+        self._cut = np.zeros(M, dtype=np.int64)  # > 0: end this env's episode at this length
         self._actions: np.ndarray | None = None
         self.base_policy = baseline_policy
         if self.residual and self.base_policy is None:
@@ -141,7 +147,7 @@ class CoopPushVecEnv(VecEnv):
         return None if self.mode == "centralized" else int(slot) % self.n_agents
 
     def to_slots(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
-        """Core observations (M, N, 18 + N) (and ``state`` (M, 16 + 2N)) -> slot observations."""
+        """Core observations (M, N, obs_dim(N)) (and ``state`` (M, state_dim(N))) -> slot observations."""
         M = obs.shape[0]
         if self.mode == "centralized":
             return np.ascontiguousarray(obs.reshape(M, -1), dtype=np.float32)
@@ -174,6 +180,11 @@ class CoopPushVecEnv(VecEnv):
     def reset(self):
         seed = self._seed
         self._obs = self.core.reset(seed=seed)
+        self._ep_len[:] = 0
+        self._cut[:] = 0
+        if self.stagger:  # first episodes cut at random lengths (from the reset's seed)
+            rng = np.random.default_rng(np.random.SeedSequence([0 if seed is None else seed, 7]))
+            self._cut[:] = rng.integers(1, self.cfg.max_cycles + 1, self.n_sim_envs)
         if not self.fixed_seed:
             self._seed = None
         if self.base_policy is not None:
@@ -204,6 +215,9 @@ class CoopPushVecEnv(VecEnv):
         self._actions = None
         obs, reward, terminated, truncated, _info = self.core.step(a)
         spe = self.slots_per_env
+        self._ep_len += 1
+        if self.stagger:
+            truncated = truncated | ((self._cut > 0) & (self._ep_len >= self._cut) & ~terminated)
         done_env = terminated | truncated
         rewards = np.repeat(reward.astype(np.float32), spe)
         dones = np.repeat(done_env, spe)
@@ -217,6 +231,8 @@ class CoopPushVecEnv(VecEnv):
                     infos[k]["terminal_observation"] = final[k].copy()
                     infos[k]["TimeLimit.truncated"] = trunc
             obs = self.core.reset(env_ids=ids)
+            self._ep_len[ids] = 0
+            self._cut[ids] = 0
             if self.base_policy is not None:
                 self.base_policy.reset(ids)
         self._obs = obs

@@ -1,0 +1,225 @@
+"""Learned wrench + minimax LP: the centralized policy outputs the generalized force, the paper's
+coordination splits it among the fingers.
+
+The planner of Section III has two levels: a wrench controller that outputs the generalized force
+``u_bar = (F_OX, F_OY, T_O)`` (eq. 26-29) and the minimax coordination (eq. 36-37) that turns it into
+finger forces with the least largest normal force. Here PPO learns the first level only:
+
+- ``action="wrench"``: the centralized policy (``mode="centralized"``) outputs ``a`` in ``[-1, 1]^3``,
+  the **object-frame** wrench ``u_body = a * u_ref`` with ``u_ref = (m a_ref, m a_ref, m a_ref r_g)``,
+  ``a_ref = g`` (:data:`WRENCH_ACCEL`) and ``r_g = sqrt(I / m)`` the radius of gyration (nominal mass
+  and inertia of ``config.body``; 17 N and 0.8 N m on the default body, so the action spans a friction
+  force up to ``mu m g`` with ``mu = 1`` and the matching torque). The object frame matches the
+  observations (body-frame errors), so the policy need not learn the rotation ``R(theta)``.
+- ``action="wrench"`` with ``residual``: ``u_body = R(theta)^T u_planner + residual_scale * a * u_ref``,
+  a learned correction of the planner's NN-H-infinity wrench (eq. 27, :mod:`baselines.hinf`; its
+  adaptation, eq. 28, runs as in the planner, frozen where the wrench is unreachable).
+
+The wrench then goes through :func:`baselines.coordination.minimax_distribution` with the body-frame
+grasp matrix ``W`` (``G(theta) F = R(theta) W F = u_world`` is ``W F = u_body``), nominal ``mu_f``
+and ``f_max``: the finger forces are the least-max-normal-force split of that wrench, so the learned
+part cannot spend force on internal squeezing. An unreachable wrench gets the closest reachable one
+(see the solver). The forces reach the core as the planner's do, through the inverse action map
+(:func:`coop_env.layout.forces_to_actions`), which the core inverts exactly (``core.forces`` after
+the step equals the LP forces to rounding; the same as ``core.step_forces``).
+
+Entry points: :class:`WrenchMap` (wrench actions -> finger forces / env actions, usable on its own),
+:class:`WrenchVecEnv` (the SB3 VecEnv, a :class:`train.sb3_vec.CoopPushVecEnv` with a 3-dimensional
+action space), :class:`WrenchTrainedPolicy` (a trained run as a batched policy), and the dispatchers
+:func:`vec_env_class`, :func:`make_trained_policy`, :func:`action_dim` used by training and loading.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from coop_env import CoopPushCore, EnvConfig, make_config
+from coop_env.layout import forces_to_actions
+
+from .config import ACTIONS
+from .policies import TrainedPolicy, slot_observations
+from .sb3_vec import CoopPushVecEnv
+
+#: reference acceleration a_ref (m/s^2) of the wrench scale u_ref = m a_ref (standard gravity)
+WRENCH_ACCEL = 9.81
+WRENCH_DIM = 3
+
+__all__ = ["ACTIONS", "WRENCH_ACCEL", "wrench_scale", "WrenchMap", "WrenchVecEnv",
+           "WrenchTrainedPolicy", "action_of", "action_dim", "vec_env_class", "make_trained_policy"]
+
+
+def _get(tc: Any, key: str, default: Any = None) -> Any:
+    """A training-config entry from a dict or a dataclass (``TrainConfig``)."""
+    if isinstance(tc, dict):
+        return tc.get(key, default)
+    return getattr(tc, key, default)
+
+
+def action_of(tc: Any) -> str:
+    """The ``action`` of a training config (a run written before it existed: ``"finger"``);
+    ``ValueError`` for an unknown value or ``"wrench"`` outside ``mode="centralized"``."""
+    action = _get(tc, "action", None) or "finger"
+    if action not in ACTIONS:
+        raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
+    if action == "wrench" and _get(tc, "mode") != "centralized":
+        raise ValueError(f"action='wrench' needs mode='centralized' (one policy outputs the object's "
+                         f"wrench), got mode={_get(tc, 'mode')!r}")
+    return action
+
+
+def action_dim(tc: Any, n_fingers: int) -> int:
+    """Per-slot action size of a run: 3 (wrench), ``2 N`` (centralized) or 2 (per agent)."""
+    if action_of(tc) == "wrench":
+        return WRENCH_DIM
+    return 2 * n_fingers if _get(tc, "mode") == "centralized" else 2
+
+
+def wrench_scale(config: EnvConfig) -> np.ndarray:
+    """``u_ref = (m a_ref, m a_ref, m a_ref r_g)`` (N, N, N m), ``r_g = sqrt(I / m)``: the wrench of
+    a unit action (nominal body of ``config``)."""
+    m, inertia = float(config.body.mass), float(config.body.inertia)
+    f = m * WRENCH_ACCEL
+    return np.array([f, f, f * np.sqrt(inertia / m)])
+
+
+def _check_config(config: EnvConfig | dict | None) -> EnvConfig:
+    if config is None:
+        config = make_config()
+    elif isinstance(config, dict):
+        config = make_config(**config)
+    if config.action_mode != "normalized":
+        raise ValueError(f"action='wrench' needs action_mode='normalized' (allowed: 'normalized'; the "
+                         f"policy outputs a wrench, the LP forces are mapped to normalized actions), "
+                         f"got action_mode={config.action_mode!r}")
+    return config
+
+
+class WrenchMap:
+    """Wrench actions ``a`` (B, 3) in ``[-1, 1]`` -> finger forces (B, N, 2) by the minimax LP (eq. 37).
+
+    Arguments: ``config`` (``action_mode`` must be ``"normalized"``), ``num_envs`` (B), ``residual``
+    (add the planner's wrench), ``residual_scale`` (scale of the learned part in residual mode),
+    ``planner`` (a :class:`baselines.policy.PlannerPolicy` for B envs; default the ``baseline``
+    planner when ``residual``), ``core`` (given to the default planner). After each call
+    ``last_wrench`` (body frame, B x 3) and ``last_result`` (the solver's result) hold the decision.
+    """
+
+    def __init__(self, config: EnvConfig | dict | None, num_envs: int, residual: bool = False,
+                 residual_scale: float = 0.5, planner: Any = None, core: CoopPushCore | None = None):
+        self.cfg = cfg = _check_config(config)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
+            raise ValueError(f"residual_scale must be a positive number, got {residual_scale!r}")
+        self.num_envs = int(num_envs)
+        self.residual = bool(residual)
+        self.residual_scale = float(residual_scale)
+        self.scale = wrench_scale(cfg)
+        self.W = np.ascontiguousarray(cfg.grasp.W, dtype=float)
+        self.mu_f, self.f_max = float(cfg.mu_f), cfg.f_max
+        self.planner = planner
+        if self.residual and self.planner is None:
+            from baselines.policy import make_policy
+
+            self.planner = make_policy("baseline", cfg, self.num_envs, core=core)
+        self.last_wrench = np.zeros((self.num_envs, WRENCH_DIM))
+        self.last_result: Any = None
+
+    def reset(self, env_ids: Any = None) -> None:
+        """New episodes for ``env_ids`` (the planner's adaptation restarts)."""
+        if self.planner is not None:
+            self.planner.reset(env_ids)
+
+    def body_wrench(self, actions: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The object-frame wrench (B, 3) of ``actions`` (B, 3) at ``state()`` (B, 16 + 2N)."""
+        a = np.clip(np.asarray(actions, dtype=float).reshape(self.num_envs, WRENCH_DIM), -1.0, 1.0)
+        if not self.residual:
+            return a * self.scale
+        s = np.asarray(state, dtype=float)
+        up = self.planner.wrench(s)  # world frame, eq. 27
+        c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
+        ub = np.stack([c * up[:, 0] + sn * up[:, 1], -sn * up[:, 0] + c * up[:, 1], up[:, 2]], axis=1)
+        return ub + self.residual_scale * a * self.scale
+
+    def forces(self, actions: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Finger forces (B, N, 2) ``(F_n, F_t)``: the minimax split (eq. 37) of the wrench."""
+        from baselines.coordination import minimax_distribution
+
+        u = self.body_wrench(actions, state)
+        finite = np.all(np.isfinite(u), axis=1)
+        if not finite.all():  # a diverged planner state: push with zero force (the episode ends)
+            u = np.where(finite[:, None], u, 0.0)
+        res = minimax_distribution(self.W, u, self.mu_f, self.f_max)
+        if self.residual:
+            p = self.planner
+            reachable = np.asarray(res.reachable, dtype=bool) & finite
+            p.controller.adapt(p.dt, active=reachable if p.anti_windup else None)
+        self.last_wrench, self.last_result = u, res
+        return np.where(finite[:, None, None], np.asarray(res.forces, dtype=float), 0.0)
+
+    def actions(self, actions: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Normalized env actions (B, N, 2) whose forces are :meth:`forces`."""
+        return forces_to_actions(self.forces(actions, state), self.cfg)
+
+
+class WrenchVecEnv(CoopPushVecEnv):
+    """:class:`train.sb3_vec.CoopPushVecEnv` in centralized mode whose action (3,) is the wrench of
+    :class:`WrenchMap` (same constructor; ``mode`` must be ``"centralized"``)."""
+
+    def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "centralized",
+                 residual: bool = False, residual_scale: float = 0.5, seed: int | None = None,
+                 fixed_seed: bool = False, baseline_policy: Any = None, **kwargs: Any):
+        action_of({"mode": mode, "action": "wrench"})
+        cfg = _check_config(config if config is not None else make_config(**kwargs))
+        super().__init__(num_envs, config=cfg, mode=mode, residual=residual,
+                         residual_scale=residual_scale, seed=seed, fixed_seed=fixed_seed,
+                         baseline_policy=baseline_policy)
+        self.wrench_map = WrenchMap(cfg, self.n_sim_envs, residual, residual_scale,
+                                    planner=self.base_policy)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(WRENCH_DIM,), dtype=np.float32)
+
+    def applied_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Core actions (M, N, 2) of the wrench actions (M, 3) (the minimax split, eq. 37)."""
+        return self.wrench_map.actions(np.asarray(actions, dtype=float), self.core.state())
+
+
+class WrenchTrainedPolicy(TrainedPolicy):
+    """A trained wrench run as a batched policy (``act_batch(obs, state) -> actions (B, N, 2)``);
+    the arguments of :class:`train.policies.TrainedPolicy` (``mode`` must be ``"centralized"``)."""
+
+    def __init__(self, net: Any, mode: str, config: EnvConfig, num_envs: int = 1,
+                 obs_norm: dict[str, Any] | None = None, residual: bool = False,
+                 residual_scale: float = 0.5, core: CoopPushCore | None = None,
+                 base_policy: Any = None, name: str = "learned"):
+        action_of({"mode": mode, "action": "wrench"})
+        super().__init__(net, mode, _check_config(config), num_envs, obs_norm, residual,
+                         residual_scale, core=core, base_policy=base_policy, name=name)
+        self.wrench_map = WrenchMap(self.config, self.num_envs, residual, residual_scale,
+                                    planner=self.base_policy)
+
+    def act_batch(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        import torch as th
+
+        obs = np.asarray(obs, dtype=np.float32)
+        state = np.asarray(state, dtype=float)
+        x = self.normalise(slot_observations(self.mode, obs, state.astype(np.float32)))
+        with th.no_grad():
+            a = self.net._predict(th.as_tensor(x), deterministic=True).cpu().numpy()
+        return self.wrench_map.actions(a.reshape(obs.shape[0], WRENCH_DIM), state)
+
+
+def vec_env_class(tc: Any) -> type[CoopPushVecEnv]:
+    """The training VecEnv class of a training config (same constructor keywords)."""
+    return WrenchVecEnv if action_of(tc) == "wrench" else CoopPushVecEnv
+
+
+def make_trained_policy(net: Any, tc: Any, config: EnvConfig, num_envs: int = 1,
+                        obs_norm: dict[str, Any] | None = None, core: CoopPushCore | None = None,
+                        base_policy: Any = None, name: str = "learned") -> TrainedPolicy:
+    """The batched policy of a network trained with config ``tc`` (dict or ``TrainConfig``)."""
+    cls = WrenchTrainedPolicy if action_of(tc) == "wrench" else TrainedPolicy
+    return cls(net, _get(tc, "mode"), config, num_envs, obs_norm, bool(_get(tc, "residual", False)),
+               float(_get(tc, "residual_scale", 0.5)), core=core, base_policy=base_policy, name=name)
