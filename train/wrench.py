@@ -171,12 +171,15 @@ class WrenchVecEnv(CoopPushVecEnv):
 
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "centralized",
                  residual: bool = False, residual_scale: float = 0.5, seed: int | None = None,
-                 fixed_seed: bool = False, baseline_policy: Any = None, **kwargs: Any):
+                 fixed_seed: bool = False, baseline_policy: Any = None, stagger: bool = False,
+                 **kwargs: Any):
         action_of({"mode": mode, "action": "wrench"})
+        if config is not None and kwargs:
+            raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
         cfg = _check_config(config if config is not None else make_config(**kwargs))
         super().__init__(num_envs, config=cfg, mode=mode, residual=residual,
                          residual_scale=residual_scale, seed=seed, fixed_seed=fixed_seed,
-                         baseline_policy=baseline_policy)
+                         baseline_policy=baseline_policy, stagger=stagger)
         self.wrench_map = WrenchMap(cfg, self.n_sim_envs, residual, residual_scale,
                                     planner=self.base_policy)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(WRENCH_DIM,), dtype=np.float32)
