@@ -19,15 +19,14 @@ Adding a preset is one :func:`register_preset` call (see ``docs/adding-a-task.md
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from decimal import Decimal
-from typing import Any
 
 import numpy as np
 from numba import njit
 
 from .friction import fit_field, uniform_loads
+from .registry import Names, register
 
 __all__ = ["PRESETS", "PRESET_REGISTRY", "Preset", "register_preset", "draw_friction", "N_UNIFORM",
            "N_NORMAL", "COEF_SCALE", "PRESET_LEN"]
@@ -96,47 +95,15 @@ class Preset:
         return np.array(v, dtype=float)
 
 
-class _Names(Sequence):
-    """The names of a registry, in registration order (a live, read-only sequence of str)."""
-
-    def __init__(self, registry: dict[str, Any]):
-        self._reg = registry
-
-    def __getitem__(self, i):  # type: ignore[override]
-        return tuple(self._reg)[i]
-
-    def __len__(self) -> int:
-        return len(self._reg)
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(tuple(self._reg))
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._reg
-
-    def __repr__(self) -> str:
-        return repr(tuple(self._reg))
-
-    def __eq__(self, other: object) -> bool:
-        return tuple(self) == (tuple(other) if isinstance(other, (tuple, list, _Names)) else other)
-
-    __hash__ = None  # type: ignore[assignment]
-
-
 #: name -> :class:`Preset`
 PRESET_REGISTRY: dict[str, Preset] = {}
 #: preset names (live view of ``PRESET_REGISTRY``)
-PRESETS = _Names(PRESET_REGISTRY)
+PRESETS = Names(PRESET_REGISTRY)
 
 
 def register_preset(preset: Preset, replace: bool = False) -> Preset:
     """Add ``preset`` to the registry (``make_config(preset=preset.name)`` then accepts it)."""
-    if not isinstance(preset, Preset):
-        raise TypeError(f"register_preset takes a Preset, got {type(preset).__name__}")
-    if preset.name in PRESET_REGISTRY and not replace:
-        raise ValueError(f"preset {preset.name!r} is already registered (pass replace=True)")
-    PRESET_REGISTRY[preset.name] = preset
-    return preset
+    return register(PRESET_REGISTRY, preset, Preset, "preset", replace)
 
 
 register_preset(Preset("none", "uniform pressure, mu = 0.5"))

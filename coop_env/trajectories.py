@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .presets import _Names
+from .registry import Names, register
 
 N_SIN = 3
 #: parameter layout along the last axis
@@ -63,17 +63,12 @@ class Task:
 #: name -> :class:`Task`
 TASK_REGISTRY: dict[str, Task] = {}
 #: task names (live view of ``TASK_REGISTRY``)
-TASKS = _Names(TASK_REGISTRY)
+TASKS = Names(TASK_REGISTRY)
 
 
 def register_task(task: Task, replace: bool = False) -> Task:
     """Add ``task`` to the registry (``make_config(task=task.name)`` then accepts it)."""
-    if not isinstance(task, Task):
-        raise TypeError(f"register_task takes a Task, got {type(task).__name__}")
-    if task.name in TASK_REGISTRY and not replace:
-        raise ValueError(f"task {task.name!r} is already registered (pass replace=True)")
-    TASK_REGISTRY[task.name] = task
-    return task
+    return register(TASK_REGISTRY, task, Task, "task", replace)
 
 
 def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ before this layout (no ``"checkpoint"`` entry) load from their top-level files.
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -185,3 +186,14 @@ def install(src_checkpoint: str | Path, run_dir: str | Path, top_level: tuple[st
 
     return commit(run_dir, write, meta, int(meta.get("checkpoint_step", meta.get("timesteps_done", 0))),
                   top_level=top_level)
+
+
+def append_csv_row(path: str | Path, row: dict[str, Any]) -> None:
+    """Append ``row`` to the CSV log ``path`` of a run (the header first when the file is new)."""
+    path = Path(path)
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)

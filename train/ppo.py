@@ -53,7 +53,6 @@ and loads weights with ``torch.load(weights_only=True)``; nothing is unpickled.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import signal
 import sys
@@ -67,6 +66,7 @@ import numpy as np
 from coop_env import EnvConfig, make_config
 from coop_env.config import add_env_arguments, env_config_from_args
 
+from .checkpoint import append_csv_row
 from .config import (
     MODES,
     TRAIN_SEED_LIMIT,
@@ -329,12 +329,7 @@ def train(env_cfg: EnvConfig, tc: TrainConfig | dict[str, Any], out: str | Path,
         m = {k: v["mean"] for k, v in aggregate(eps, bootstrap=0).items()}
         row = {"env_steps": step, "sb3_timesteps": step * spe, "wall_clock_s": round(wall, 2),
                "train_wall_s": round(train_wall, 2), **m}
-        new = not eval_log.exists()
-        with open(eval_log, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        append_csv_row(eval_log, row)
         _append_evaluations(out / "evaluations.npz", step * spe, [e["return"] for e in eps],
                             [e["length"] for e in eps])
         eval_time[0] += time.time() - t0

@@ -36,7 +36,6 @@ checkpoints are pickles: load only trusted ones.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import signal
 import socket
@@ -48,6 +47,8 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig, make_config
+
+from .checkpoint import append_csv_row
 
 MODES = ("shared", "independent")
 #: subdirectory of a checkpoint directory holding RLlib's own checkpoint
@@ -383,12 +384,7 @@ def _progress_row(path: Path, res: dict[str, Any], done: int, meta: dict[str, An
            "episode_return_mean": er.get(EPISODE_RETURN_MEAN, float("nan")),
            "num_healthy_env_runners": res.get("num_healthy_workers",
                                               res.get("num_healthy_env_runners", ""))}
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
+    append_csv_row(path, row)
 
 
 # ----------------------------------------------------------------------------- loading
