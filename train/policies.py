@@ -38,6 +38,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from coop_env import CoopPushCore, EnvConfig, make_config
+from coop_env.layout import agent_names
 
 __all__ = ["SliceExtractor", "CTDEPolicy", "TrainedPolicy", "load_policy", "config_diff",
            "ACTIVATIONS", "build_sb3_policy", "slot_observations"]
@@ -194,7 +195,7 @@ class TrainedPolicy:
         self.config = config
         self.num_envs = int(num_envs)
         self.n_agents = config.n_fingers
-        self.agents = [f"finger_{i}" for i in range(self.n_agents)]
+        self.agents = agent_names(self.n_agents)
         self.obs_norm = obs_norm
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)

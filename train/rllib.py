@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig, make_config
+from coop_env.layout import agent_names
 
 from .checkpoint import append_csv_row
 
@@ -127,7 +128,7 @@ def module_ids(mode: str, n_fingers: int) -> list[str]:
     if mode == "shared":
         return ["shared"]
     if mode == "independent":
-        return [f"finger_{i}" for i in range(n_fingers)]
+        return agent_names(n_fingers)
     raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
 
 
@@ -399,7 +400,7 @@ class RLlibPolicy:
         self.config = config
         self.num_envs = int(num_envs)
         self.n_agents = config.n_fingers
-        self.agents = [f"finger_{i}" for i in range(self.n_agents)]
+        self.agents = agent_names(self.n_agents)
         self.name = name
 
     def reset(self, env_ids: Any = None) -> None:
