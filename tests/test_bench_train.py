@@ -34,6 +34,9 @@ def test_bench_train_curves_without_stop(monkeypatch, tmp_path, capsys):
     for recipe in ("fast", "legacy"):
         run = data["recipes"][recipe]["runs"][0]
         assert run["env_steps"] >= 1024 and len(run["curve"]) >= 2  # trained on past the planner
+        # the rollouts and the updates split the training time: each alone is faster than both
+        assert 0 < run["update_percent"] < 100
+        assert run["env_steps_per_s"] < min(run["rollout_steps_per_s"], run["update_steps_per_s"])
     assert png.stat().st_size > 1000
     # re-plot (and merge) from the saved data, no training
     merged = tmp_path / "merged.png"

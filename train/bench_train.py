@@ -10,6 +10,10 @@ seeds with the range (min, max):
 
 - ``env_steps_per_s``: environment steps per second of training (the periodic evaluations'
   time is kept out: ``train_wall_s`` of ``eval_log.csv``);
+- ``update_percent``: the percentage of the training time spent in the network updates (the rest is
+  the rollouts: simulator and policy inference); ``rollout_steps_per_s`` and
+  ``update_steps_per_s``: the env-steps/s the rollouts alone and the updates alone would allow
+  (the training rate is their harmonic combination, so it stays below both);
 - ``steps_to_planner``: environment steps until the planner's tracking (not affected by the
   machine's load; resolution ``--eval-freq``);
 - ``seconds_to_planner``: training wall clock until then (evaluation pauses left out);
@@ -53,7 +57,8 @@ TRAIN_TARGETS: dict[str, tuple[str, float, bool]] = {
     "env_steps_per_s": ("training env-steps/s (IQM over seeds)", 40_000.0, True),
     "seconds_to_planner": ("training seconds to the planner's rms position error (IQM)", 60.0, False),
 }
-_SUMMARY = ("env_steps_per_s", "steps_to_planner", "seconds_to_planner", "wall_to_planner")
+_SUMMARY = ("env_steps_per_s", "steps_to_planner", "seconds_to_planner", "wall_to_planner",
+            "update_percent", "rollout_steps_per_s", "update_steps_per_s")
 
 
 def add_train_bench_arguments(parser: argparse.ArgumentParser) -> None:
@@ -129,6 +134,7 @@ def train_bench(cfg: EnvConfig, recipe: str, seed: int, mode: str = "centralized
     return {"recipe": recipe, "seed": seed, "mode": mode, "planner_rms_pos_err": target,
             "env_steps": steps, "train_wall_s": tw, "wall_s": wall,
             "env_steps_per_s": steps / tw if tw > 0 else math.nan,
+            **_phases(meta, steps),
             "steps_to_planner": int(hit["env_steps"]) if hit else None,
             "seconds_to_planner": float(hit["train_wall_s"]) if hit else None,
             "wall_to_planner": float(hit["wall_to_planner"]) if hit else None,
@@ -136,6 +142,15 @@ def train_bench(cfg: EnvConfig, recipe: str, seed: int, mode: str = "centralized
             "training": tc.to_dict(),
             "curve": [{k: r[k] for k in ("env_steps", "train_wall_s", "wall_clock_s", "rms_pos_err",
                                          "mean_max_normal", "return")} for r in curve]}
+
+
+def _phases(meta: dict[str, Any], steps: int) -> dict[str, float]:
+    """Where the training time went: the share of the network updates, and the env-steps/s that
+    the rollouts alone (simulator + policy inference) and the updates alone would allow."""
+    ro, up = float(meta.get("rollout_wall_s", math.nan)), float(meta.get("update_wall_s", math.nan))
+    return {"update_percent": 100 * up / (ro + up) if ro + up > 0 else math.nan,
+            "rollout_steps_per_s": steps / ro if ro > 0 else math.nan,
+            "update_steps_per_s": steps / up if up > 0 else math.nan}
 
 
 def _iqm(x: list[float]) -> float:
@@ -290,7 +305,8 @@ def format_train_table(res: dict[str, Any]) -> str:
         s = d["summary"]
         lines.append(f"  {recipe}: seeds {s['seeds']}, {s['reached_planner']} reached the planner")
         for k, unit in (("env_steps_per_s", ""), ("steps_to_planner", ""), ("seconds_to_planner", " s"),
-                        ("wall_to_planner", " s")):
+                        ("wall_to_planner", " s"), ("update_percent", " %"), ("rollout_steps_per_s", ""),
+                        ("update_steps_per_s", "")):
             lines.append(f"    {k:20s} {_fmt(s[k]['iqm'], unit)} [{_fmt(s[k]['min'], unit)}, "
                          f"{_fmt(s[k]['max'], unit)}]")
     for t in res.get("targets", {}).values():

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import time
@@ -183,7 +184,9 @@ def _lean_ppo_class() -> type:
         return _CLASSES["LeanPPO"]
     import torch as th
     from stable_baselines3 import PPO
-    from stable_baselines3.common.utils import obs_as_tensor
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.utils import explained_variance, obs_as_tensor
+    from torch.nn import functional as F
 
     class LeanPPO(PPO):
         """SB3 PPO whose rollout collection does per step what SB3's does, vectorised: one
@@ -191,7 +194,22 @@ def _lean_ppo_class() -> type:
         and on the batched core all environments of a batch truncate at the same step), the
         episode-info buffer updated from the finished slots only. Box actions, no SDE."""
 
+        #: seconds spent collecting rollouts (callbacks included) and updating the networks
+        phase_s: dict[str, float]
+
         def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+            t0 = time.perf_counter()
+            try:
+                return self._collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+            finally:
+                self._add_phase("rollout", t0)
+
+        def _add_phase(self, name: str, t0: float) -> None:
+            if not hasattr(self, "phase_s"):
+                self.phase_s = {"rollout": 0.0, "update": 0.0}
+            self.phase_s[name] += time.perf_counter() - t0
+
+        def _collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
             assert self._last_obs is not None, "No previous observation was provided"
             self.policy.set_training_mode(False)
             n_steps = 0
@@ -228,6 +246,93 @@ def _lean_ppo_class() -> type:
             callback.update_locals(locals())
             callback.on_rollout_end()
             return True
+
+        def _lean_update_ok(self) -> bool:
+            return (isinstance(self.policy.action_dist, DiagGaussianDistribution)
+                    and not self.use_sde and self.clip_range_vf is None and self.target_kl is None
+                    and self.normalize_advantage and self.batch_size > 1)
+
+        def train(self) -> None:
+            """SB3's ``PPO.train`` with the same arithmetic in the same order (the same
+            parameters after an update, ``tests/test_train.py``), minus its per-minibatch overhead:
+            the rollout is turned into tensors once per update instead of once per minibatch, the
+            Gaussian log-probability is computed directly instead of through a
+            ``torch.distributions.Normal`` built per minibatch, and the logged losses are read
+            once per update instead of five ``.item()`` calls per minibatch."""
+            t0 = time.perf_counter()
+            try:
+                return super().train() if not self._lean_update_ok() else self._lean_update()
+            finally:
+                self._add_phase("update", t0)
+
+        def _lean_update(self) -> None:
+            policy, buf = self.policy, self.rollout_buffer
+            policy.set_training_mode(True)
+            self._update_learning_rate(policy.optimizer)
+            clip_range = self.clip_range(self._current_progress_remaining)
+            if not buf.generator_ready:
+                for name in ("observations", "actions", "values", "log_probs", "advantages", "returns"):
+                    buf.__dict__[name] = buf.swap_and_flatten(buf.__dict__[name])
+                buf.generator_ready = True
+            obs_all = th.as_tensor(buf.observations)
+            act_all = th.as_tensor(buf.actions.astype(np.float32, copy=False))
+            old_lp_all = th.as_tensor(buf.log_probs.reshape(-1))
+            adv_all = th.as_tensor(buf.advantages.reshape(-1))
+            ret_all = th.as_tensor(buf.returns.reshape(-1))
+            n, bs = buf.buffer_size * buf.n_envs, self.batch_size
+            half_log_2pi = math.log(math.sqrt(2 * math.pi))
+            logs: list[th.Tensor] = []  # per minibatch: pg loss, clip fraction, value loss, entropy loss, kl
+            for _ in range(self.n_epochs):
+                indices = th.as_tensor(np.random.permutation(n))  # SB3's RolloutBuffer.get, per epoch
+                for start in range(0, n, bs):
+                    idx = indices[start:start + bs]
+                    obs, actions, old_lp = obs_all[idx], act_all[idx], old_lp_all[idx]
+                    features = policy.extract_features(obs)
+                    if policy.share_features_extractor:
+                        latent_pi, latent_vf = policy.mlp_extractor(features)
+                    else:
+                        latent_pi = policy.mlp_extractor.forward_actor(features[0])
+                        latent_vf = policy.mlp_extractor.forward_critic(features[1])
+                    mean = policy.action_net(latent_pi)
+                    values = policy.value_net(latent_vf).flatten()
+                    # DiagGaussianDistribution.log_prob = torch Normal's formula, summed over dims
+                    scale = th.ones_like(mean) * policy.log_std.exp()
+                    log_prob = (-((actions - mean) ** 2) / (2 * scale ** 2) - scale.log()
+                                - half_log_2pi).sum(dim=1)
+                    entropy = (0.5 + half_log_2pi + scale.log()).sum(dim=1)
+                    advantages = adv_all[idx]
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                    ratio = th.exp(log_prob - old_lp)
+                    policy_loss = -th.min(advantages * ratio,
+                                          advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)).mean()
+                    value_loss = F.mse_loss(ret_all[idx], values)
+                    entropy_loss = -th.mean(entropy)
+                    loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                    with th.no_grad():
+                        log_ratio = log_prob - old_lp
+                        logs.append(th.stack([policy_loss, th.mean((th.abs(ratio - 1) > clip_range).float()),
+                                              value_loss, entropy_loss,
+                                              th.mean((th.exp(log_ratio) - 1) - log_ratio)]))
+                    policy.optimizer.zero_grad()
+                    loss.backward()
+                    th.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+                    policy.optimizer.step()
+                self._n_updates += 1
+            per_batch = th.stack(logs)
+            pg, clip_frac, v_loss, ent_loss, _ = per_batch.mean(dim=0).tolist()
+            per_epoch = (n + bs - 1) // bs
+            kl = per_batch[-per_epoch:, 4].mean().item()  # SB3 logs the last epoch's mean KL
+            self.logger.record("train/entropy_loss", ent_loss)
+            self.logger.record("train/policy_gradient_loss", pg)
+            self.logger.record("train/value_loss", v_loss)
+            self.logger.record("train/approx_kl", kl)
+            self.logger.record("train/clip_fraction", clip_frac)
+            self.logger.record("train/loss", loss.item())
+            self.logger.record("train/explained_variance",
+                               explained_variance(buf.values.flatten(), buf.returns.flatten()))
+            self.logger.record("train/std", th.exp(policy.log_std).mean().item())
+            self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+            self.logger.record("train/clip_range", clip_range)
 
     _CLASSES["LeanPPO"] = LeanPPO
     return LeanPPO
@@ -376,6 +481,10 @@ def train(env_cfg: EnvConfig, tc: TrainConfig | dict[str, Any], out: str | Path,
         meta["signal"] = stop.signal
         meta["stopped_early"] = bool(control.done)
         meta["wall_clock_s"], meta["train_wall_s"] = clocks()
+        phases = getattr(model, "phase_s", {"rollout": 0.0, "update": 0.0})
+        # where the training time went: rollouts (simulator + policy inference) and updates
+        meta["rollout_wall_s"] = float(meta.get("rollout_wall_s", 0.0)) + phases["rollout"] - eval_time[0]
+        meta["update_wall_s"] = float(meta.get("update_wall_s", 0.0)) + phases["update"]
         save_checkpoint(out, model, venv, meta, spe)
     if verbose:
         state = "interrupted" if meta["interrupted"] else "done"
