@@ -29,8 +29,9 @@ import sys
 import time
 from pathlib import Path
 
-METHODS = {"centralized": ["--mode", "centralized"], "shared": ["--mode", "shared"],
-           "ctde": ["--mode", "ctde"], "centralized-residual": ["--mode", "centralized", "--residual"]}
+from train.config import METHODS as ALL_METHODS
+
+METHODS = {m: list(ALL_METHODS[m]) for m in ("centralized", "shared", "ctde", "centralized-residual")}
 
 
 def sh(args: list[str], log: Path) -> float:

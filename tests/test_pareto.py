@@ -23,16 +23,16 @@ def test_bad_input_names_the_option(tmp_path):
 
 
 def test_finished_runs_are_skipped_and_started_ones_resumed(tmp_path):
-    args = (tmp_path, ["paper"], ["wrench"], [0.0, 2.0], [0], 100, [], ["--n-envs", "2"])
+    args = (tmp_path, ["paper"], ["centralized-wrench"], [0.0, 2.0], [0], 100, [], ["--n-envs", "2"])
     assert len(jobs(*args)) == 2
     for w, done, interrupted in ((0.0, 100, False), (2.0, 50, True)):
-        d = run_dir(tmp_path, "paper", "wrench", w, 0)
+        d = run_dir(tmp_path, "paper", "centralized-wrench", w, 0)
         d.mkdir(parents=True)
         (d / "config.json").write_text(json.dumps({"timesteps_done": done, "interrupted": interrupted}))
     (todo,) = jobs(*args)
-    assert todo[0] == run_dir(tmp_path, "paper", "wrench", 2.0, 0)
+    assert todo[0] == run_dir(tmp_path, "paper", "centralized-wrench", 2.0, 0)
     assert todo[1][:2] == ["train", "--resume"] and "--n-envs" not in todo[1]
-    fresh = jobs(tmp_path, ["pressure"], ["wrench-residual"], [0.5], [3], 100, [], [])[0][1]
+    fresh = jobs(tmp_path, ["pressure"], ["centralized-wrench-residual"], [0.5], [3], 100, [], [])[0][1]
     assert fresh[fresh.index("--force-weight") + 1] == "0.5" and "--residual" in fresh
 
 
@@ -47,15 +47,28 @@ def test_dominance_needs_planner_tracking_and_oracle_force():
 
 
 def test_tiny_sweep_writes_the_front(tmp_path):
-    argv = ["pareto", "--presets", "paper", "--methods", "wrench", "--weights", "0.5", "--seeds", "0",
+    argv = ["pareto", "--presets", "paper", "--methods", "centralized-wrench", "--weights", "0.5", "--seeds", "0",
             "--timesteps", "128", "--episodes", "2", "--max-cycles", "30", "--bootstrap", "10",
             "--out", str(tmp_path), "--train-args",
             "--n-envs 2 --n-steps 64 --n-minibatches 2 --n-epochs 1 --net-arch 8 --eval-freq 0"]
     assert main(argv) == 0
     res = json.loads((tmp_path / "pareto.json").read_text())
     r = res["presets"]["paper"]
-    assert set(r["points"]) == {"baseline", "qp", "oracle"} and "0.5" in r["learned"]["wrench"]
-    assert (tmp_path / "pareto.png").stat().st_size > 0 and "| wrench | 0.5 |" in (
+    assert set(r["points"]) == {"baseline", "qp", "oracle"} and "0.5" in r["learned"]["centralized-wrench"]
+    assert (tmp_path / "pareto.png").stat().st_size > 0 and "| centralized-wrench | 0.5 |" in (
         tmp_path / "pareto.md").read_text()
     # the finished run is not trained again
-    assert jobs(tmp_path, ["paper"], ["wrench"], [0.5], [0], 128, ["--max-cycles", "30"], []) == []
+    assert jobs(tmp_path, ["paper"], ["centralized-wrench"], [0.5], [0], 128, ["--max-cycles", "30"], []) == []
+
+
+def test_concurrent_trainings_share_the_simulator_threads(monkeypatch):
+    import os
+
+    from train.pareto import job_env
+
+    cores = len(os.sched_getaffinity(0))
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    assert job_env(2)["NUMBA_NUM_THREADS"] == str(max(1, cores // 2))
+    assert job_env(1)["NUMBA_NUM_THREADS"] == str(cores)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")  # the user's setting wins
+    assert job_env(1)["NUMBA_NUM_THREADS"] == "1"

@@ -29,13 +29,25 @@ import textwrap
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["TrainConfig", "RECIPES", "MODES", "ACTIONS", "ACTIVATIONS", "TRAIN_SEED_LIMIT",
+__all__ = ["TrainConfig", "RECIPES", "MODES", "ACTIONS", "ACTIVATIONS", "METHODS", "method_name", "TRAIN_SEED_LIMIT",
            "VALIDATION_SEED_BASE", "validation_seeds", "add_train_arguments",
            "train_config_from_args", "field_docs", "markdown_table"]
 
 MODES = ("shared", "centralized", "ctde")
 #: what the policy outputs: finger actions, or (centralized only) the object wrench split by the LP
 ACTIONS = ("finger", "wrench")
+
+
+def method_name(mode: str, action: str = "finger", residual: bool = False) -> str:
+    """A learned method's name, ``MODE[-wrench][-residual]`` (run directories, sweeps, Pareto)."""
+    return f"{mode}{'-wrench' if action == 'wrench' else ''}{'-residual' if residual else ''}"
+
+
+#: every learned (SB3) method: name -> the ``coop-push train`` flags that select it
+METHODS: dict[str, tuple[str, ...]] = {
+    method_name(m, a, r): ("--mode", m) + (("--action", a) if a != "finger" else ())
+    + (("--residual",) if r else ())
+    for m in MODES for a in ACTIONS for r in (False, True) if a == "finger" or m == "centralized"}
 #: hidden-layer activations (names stored in config.json; the torch modules live in train.policies)
 ACTIVATIONS = ("tanh", "relu")
 #: training seeds must be below this; validation (periodic evaluation) and test seeds live above it

@@ -74,6 +74,7 @@ from .config import (
     VALIDATION_SEED_BASE,
     TrainConfig,
     add_train_arguments,
+    method_name,
     train_config_from_args,
     validation_seeds,
 )
@@ -96,9 +97,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_dir_name(tc: TrainConfig, cfg: EnvConfig) -> str:
-    """Default run directory: ``runs/MODE[-wrench][-residual]-TASK-PRESET-sSEED``."""
-    return (f"runs/{tc.mode}{'-wrench' if tc.action == 'wrench' else ''}"
-            f"{'-residual' if tc.residual else ''}-{cfg.task}-{cfg.preset}-s{tc.seed}")
+    """Default run directory: ``runs/METHOD-TASK-PRESET-sSEED`` (:func:`train.config.method_name`)."""
+    return f"runs/{method_name(tc.mode, tc.action, tc.residual)}-{cfg.task}-{cfg.preset}-s{tc.seed}"
 
 
 def _versions() -> dict[str, str]:

@@ -39,10 +39,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-SB3_MODES = ("shared", "centralized", "ctde")
+from .config import METHODS as SB3_METHODS
+from .evaluate import SPLITS
+from .rllib import MODES as RLLIB_MODES
+
 RLLIB_PREFIX = "rllib-"
-#: every method name a sweep accepts
-METHODS = (*SB3_MODES, *(f"{m}-residual" for m in SB3_MODES), "rllib-shared", "rllib-independent")
+#: every method name a sweep accepts: the SB3 methods of train.config, then RLlib's modes
+METHODS = (*SB3_METHODS, *(RLLIB_PREFIX + m for m in RLLIB_MODES))
 DEFAULT_METHODS = ("centralized", "shared", "ctde", "centralized-residual")
 TOP_LEVEL_SB3 = ("model.zip", "vecnormalize.pkl", "normalization.npz")
 SWEEP_FILE = "sweep.json"
@@ -57,8 +60,7 @@ def method_argv(method: str) -> tuple[str, list[str]]:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if method.startswith(RLLIB_PREFIX):
         return "rllib", ["--mode", method.removeprefix(RLLIB_PREFIX)]
-    mode, _, res = method.partition("-")
-    return "sb3", ["--mode", mode] + (["--residual"] if res else [])
+    return "sb3", list(SB3_METHODS[method])
 
 
 def _parse(add_arguments, argv: list[str], what: str) -> argparse.Namespace:
@@ -173,9 +175,14 @@ def _trial(config: dict[str, Any]) -> None:
         meta = rllib.train(cfg, tc, run_dir, resume=resume, verbose=0,
                            on_checkpoint=lambda d, m: report(d, m) if m["timesteps_done"] < tc["timesteps"] else None)
     else:
+        import numba
         from stable_baselines3.common.callbacks import BaseCallback
 
         from . import ppo
+
+        # the simulator's threads: the trial's CPUs (Ray sets torch's, OMP_NUM_THREADS, itself);
+        # trials sharing cores with more threads each slow each other down several times
+        numba.set_num_threads(max(1, min(numba.get_num_threads(), int(spec["cpus"]))))
 
         class Report(BaseCallback):
             """Reports each checkpoint that train.ppo commits to Tune."""
@@ -271,8 +278,9 @@ def sweep(specs: list[dict[str, Any]], out: str | Path, args: dict[str, Any],
 
 
 def report(specs: list[dict[str, Any]], out: str | Path, analytic: tuple[str, ...] = (),
-           episodes: int = 32, verbose: bool = True) -> list[Path]:
-    """``coop-push compare`` over each preset's finished runs, into ``OUT/report-PRESET``."""
+           episodes: int = 32, verbose: bool = True, split: str = "id") -> list[Path]:
+    """``coop-push compare`` over each preset's finished runs, into ``OUT/report-PRESET``
+    (``split``: that of ``coop-push compare --split``)."""
     from .checkpoint import is_run_dir
     from .report import compare
 
@@ -283,7 +291,7 @@ def report(specs: list[dict[str, Any]], out: str | Path, analytic: tuple[str, ..
         if not runs:
             continue
         compare(runs, out / f"report-{preset}", analytic=analytic, episodes=episodes,
-                verbose=verbose, title=f"coop-push sweep: preset {preset}")
+                verbose=verbose, title=f"coop-push sweep: preset {preset}", split=split)
         written.append(out / f"report-{preset}" / "report.md")
     return written
 
@@ -314,6 +322,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--analytic", nargs="*", default=["pd-lp", "qp", "oracle"],
                         help="analytic policies in the reports besides the baseline")
     parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes of the reports")
+    parser.add_argument("--split", choices=SPLITS, default="id",
+                        help="evaluation split of the reports (coop-push compare --split)")
     parser.add_argument("--no-report", action="store_true", help="train only, no comparison reports")
     parser.add_argument("--quiet", action="store_true", help="print less")
 
@@ -354,7 +364,7 @@ def run(args: argparse.Namespace) -> int:
                   "timesteps": args.timesteps, "train_args": shlex.split(args.train_args),
                   "rllib_args": shlex.split(args.rllib_args), "env_args": shlex.split(args.env_args),
                   "analytic": list(args.analytic), "episodes": int(args.episodes),
-                  "report": not args.no_report}
+                  "split": args.split, "report": not args.no_report}
             from .evaluate import ANALYTIC
 
             bad = [a for a in kw["analytic"] if a not in ANALYTIC]
@@ -384,6 +394,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"  failed: {t['name']}: {t['error']}", file=sys.stderr)
     if kw.get("report", True):
         for p in report(specs, out, tuple(kw.get("analytic", ())), int(kw.get("episodes", 32)),
-                        verbose=not args.quiet):
+                        verbose=not args.quiet, split=kw.get("split", "id")):
             print(f"report: {p}")
     return 1 if failed else 0
