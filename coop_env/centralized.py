@@ -9,7 +9,7 @@ import gymnasium as gym
 from .config import EnvConfig, keyword_table, make_config
 from .core import CoopPushCore
 from .layout import ACTION_DIM, obs_dim, observation_table
-from .parallel import SingleCoreView, action_box, as_real_array, env_info, observation_box
+from .parallel import SingleCoreView, action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushCentralizedEnv"]
 
@@ -123,13 +123,13 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
             raise ValueError("step() called before reset() or after the episode ended; "
                              "call reset() first")
         a = as_real_array(action, self._shape, "action")
-        obs, rew, term, trunc, info = self.core.step(a.reshape(1, self.n_fingers, ACTION_DIM))
-        terminated, truncated = bool(term[0]), bool(trunc[0])
+        core = self.core
+        a = core._check_actions(a.reshape(1, self.n_fingers, ACTION_DIM))
+        obs, r, terminated, truncated, info = core._advance_one(a, core.cfg.action_mode == "normalized")
         self._needs_reset = terminated or truncated
-        out = env_info(info)
         if self.render_mode == "human":
             self.render()
-        return obs.reshape(-1), float(rew[0]), terminated, truncated, out
+        return obs.reshape(-1), r, terminated, truncated, info
 
 
 

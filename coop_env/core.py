@@ -195,6 +195,7 @@ class CoopPushCore:
                              float(cfg.body.mass), float(cfg.body.inertia), float(cfg.mu_f))
         self._entries: dict[Any, Any] = {}
         self._bundle()
+        self._scratch: Outputs | None = None  # result arrays of the single-env path (_advance_one), reused
 
     @property
     def cfg(self) -> EnvConfig:
@@ -416,18 +417,22 @@ class CoopPushCore:
         finger slips beyond it)."""
         return self._finish(self._advance(self._check_actions(forces, autoreset), False), autoreset)
 
-    def reset_done(self, obs: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def reset_done(self, obs: np.ndarray | None = None, final_state: bool = True
+                   ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reset the envs that are done (``done``: terminated or truncated in their last step).
 
         Returns the observations (B, N, obs_dim) (``obs``, default the last ones returned, with the
         reset rows replaced) and ``{"reset_ids": (n,) int64, "final_obs": (n, N, obs_dim),
-        "final_state": (n, state_dim)}``: the reset envs' last observations and states."""
+        "final_state": (n, state_dim)}``: the reset envs' last observations and states
+        (``final_state=False``: without ``"final_state"``, which costs a reference evaluation per
+        reset env)."""
         ids = np.flatnonzero(self.done)
         last = self._last_obs if obs is None else obs
         if last is None:
             raise ValueError("reset_done() called before reset(); call reset() first")
-        final = {"reset_ids": ids, "final_obs": last[ids].copy(),
-                 "final_state": self.state(ids)}
+        final = {"reset_ids": ids, "final_obs": last[ids].copy()}
+        if final_state:
+            final["final_state"] = self.state(ids)
         if not ids.size:
             return last, final
         fresh = last is self._last_obs
@@ -480,6 +485,33 @@ class CoopPushCore:
             "time": self.t.copy(),
         }
         return obs, reward, terminated, truncated, info
+
+    def _advance_one(self, a: np.ndarray, normalized: bool) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """:meth:`_advance` for the single-env views (B = 1, ``a`` validated float64): the
+        observations (1, N, obs_dim) (a fresh array), env 0's reward and flags as Python scalars
+        and its info (the keys of :meth:`_advance`; floats, and fresh (N,) arrays for the forces).
+        The kernel writes into result arrays reused from call to call (``_scratch``), so only the
+        observations are allocated."""
+        if not self._has_reset:
+            raise ValueError("CoopPushCore.step() called before reset(); call reset() first")
+        out = self._scratch
+        if out is None:
+            out = self._scratch = self._outputs(self.num_envs)
+        self._call(step_serial, a, normalized, self._state, self._fr, self._geo, self._solver, self._spec, out)
+        obs = self._last_obs = out.obs.copy()
+        terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
+        self.done[0] = terminated or truncated
+        f = self.forces[0]
+        info = {
+            "pos_err": out.ep.item(0),
+            "theta_err": out.eth.item(0),
+            "max_normal": out.maxfn.item(0),
+            "normal_forces": f[:, 0].copy(),
+            "tangential_forces": f[:, 1].copy(),
+            "friction_power": self.friction_power.item(0),
+            "time": self.t.item(0),
+        }
+        return obs, out.reward.item(0), terminated, truncated, info
 
     # ------------------------------------------------------------------ task
     def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

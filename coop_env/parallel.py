@@ -279,16 +279,12 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         buf = self._gather(actions)
         core = self.core
         # _gather validated shape, dtype and finiteness into a float64 buffer: skip core.step's checks
-        obs, rew, term, trunc, info = core._advance(buf, self._normalized)
-        agents = self.agents
-        terminated, truncated = bool(term[0]), bool(trunc[0])
-        r = float(rew[0])
+        obs, r, terminated, truncated, shared = core._advance_one(buf, self._normalized)
         o = obs[0]
-        shared = env_info(info)
-        own = zip(info["normal_forces"][0].tolist(), info["tangential_forces"][0].tolist())
         nk, tk = AGENT_INFO_KEYS
+        own = zip(shared["normal_forces"].tolist(), shared["tangential_forces"].tolist())
         observations, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
-        for i, (a, (fn, ft)) in enumerate(zip(agents, own)):
+        for i, (a, (fn, ft)) in enumerate(zip(self.agents, own)):
             observations[a] = o[i]
             rewards[a] = r
             terms[a] = terminated

@@ -142,8 +142,12 @@ class CoopPushVectorEnv(VectorEnv):
             core.q[bad] = 0.0
             core.v[bad] = 0.0
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
-        # same-step: the core resets the envs that end in this step (info["reset_ids"], final_obs)
-        obs, rew, term, trunc, info = core.step(a.reshape(B, self.n_fingers, ACTION_DIM), autoreset=same_step)
+        # same-step: the core resets the envs that end in this step (info["reset_ids"], final_obs;
+        # the final states are not part of the Gymnasium infos, so they are not computed)
+        obs, rew, term, trunc, info = core.step(a.reshape(B, self.n_fingers, ACTION_DIM))
+        if same_step:
+            obs, final = core.reset_done(obs, final_state=False)
+            info.update(final)
         obs = obs.reshape(B, -1)
         infos: dict[str, Any] = {k: info[k] for k in INFO_KEYS}
         present = np.ones(B, dtype=bool)

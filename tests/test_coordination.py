@@ -405,3 +405,28 @@ def test_benchmark_reports_rates():
     assert out["ratio_batched_vs_cvxpy"] == pytest.approx(
         out["fast_batched_per_s"] / out["cvxpy_per_s"])
     assert out["max_abs_objective_diff_vs_cvxpy"] < 1e-6
+
+
+def test_threaded_minimax_matches_the_serial_kernel_bit_for_bit() -> None:
+    """Batches from PARALLEL_MIN_DECISIONS on are solved in slices on numba's threads; the answers
+    are those of the serial kernel, bit for bit (with and without f_max, per-row mu_f)."""
+    import numpy as np
+
+    import coop_env
+    from baselines.coordination.problem import as_batch
+    from baselines.coordination.simplex import PARALLEL_MIN_DECISIONS, minimax_kernel, minimax_kernel_parallel
+
+    grasp = coop_env.make_grasp(coop_env.paper_triangle(), None, require_force_closure=False)
+    rng = np.random.default_rng(3)
+    n = PARALLEL_MIN_DECISIONS + 37
+    G = coop_env.grasp_matrix(grasp.W, rng.uniform(-np.pi, np.pi, n))
+    w = rng.normal(size=(n, 3)) * np.array([10.0, 10.0, 0.5])
+    for f_max in (None, 30.0):
+        Ga, wa, mu, fm, d = as_batch(G, w, rng.uniform(0.3, 1.0, n), f_max, None)
+        outs = []
+        for kernel, extra in ((minimax_kernel, ()), (minimax_kernel_parallel, (7,))):
+            f, t, s = np.empty((n, 3, 2)), np.empty(n), np.empty(n, np.int64)
+            kernel(Ga, wa, mu, mu if fm is None else fm, fm is not None, d, f, t, s, *extra)
+            outs.append((f, t, s))
+        for a, b in zip(*outs):
+            np.testing.assert_array_equal(a, b)

@@ -201,3 +201,21 @@ def test_cli_check_passes(capsys: pytest.CaptureFixture[str]) -> None:
         assert f"PASS {name}" in out or f"PASS gymnasium {name}" in out
     assert cmd_env.run(p.parse_args(["--config", '{"bogus": 1}'])) == 2
     assert "bogus" in capsys.readouterr().out
+
+
+def test_single_env_step_returns_fresh_arrays() -> None:
+    """The single-env step reuses the kernel's result arrays; what it returns is not overwritten
+    by the next step (observations and the per-finger info arrays)."""
+    import numpy as np
+
+    import coop_env
+
+    env = coop_env.parallel_env()
+    env.reset(seed=0)
+    acts = {a: np.array([0.2, 0.1], np.float32) for a in env.agents}
+    obs1, _, _, _, inf1 = env.step(acts)
+    keep = {a: (obs1[a].copy(), inf1[a]["normal_forces"].copy()) for a in obs1}
+    env.step({a: np.array([-0.9, 0.8], np.float32) for a in env.agents})
+    for a in obs1:
+        np.testing.assert_array_equal(obs1[a], keep[a][0])
+        np.testing.assert_array_equal(inf1[a]["normal_forces"], keep[a][1])

@@ -15,8 +15,9 @@ Public functions (all batched over B decisions, all returning :class:`Coordinati
 
 - :func:`minimax_distribution`: the fast exact solver (a compiled dense simplex with a
   lexicographic objective, one tiny LP per decision; no iteration tolerance, the answer is a
-  vertex of the LP). About 2 us per decision batched (several 100k decisions/s on one core)
-  and about 15 us per call for B = 1; cvxpy takes 2-4 ms per decision.
+  vertex of the LP). About 2 us per decision and core (several 100k decisions/s on one core;
+  batches of 256 decisions or more are spread over numba's threads) and about 15 us per call
+  for B = 1; cvxpy takes 2-4 ms per decision.
 - :func:`minimax_distribution_cvxpy`: the reference formulation in cvxpy (parameterised, DPP,
   compiled once per finger count and ``f_max is None``).
 - :func:`qp_distribution`: the ablation of the authors' earlier centralized planner, minimum sum
@@ -43,13 +44,14 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 
-from .active_set import qp_kernel
+from .active_set import qp_kernel, qp_kernel_parallel
 from .problem import REACH_TOL, CoordinationResult, as_batch, make_result, torque_length, wrench_error
 from .reference import cvxpy_problems as _cvxpy_problems  # noqa: F401  (the tests reach it here)
 from .reference import linprog_row, minimax_distribution_cvxpy
-from .simplex import minimax_kernel
+from .simplex import PARALLEL_MIN_DECISIONS, minimax_kernel, minimax_kernel_parallel
 
 __all__ = [
     "CoordinationResult",
@@ -125,7 +127,11 @@ def _minimax_core(Ga, wa, mu, fm, d):
     t_star = np.empty(B)
     status = np.empty(B, np.int64)
     fm_arr = fm if fm is not None else mu
-    minimax_kernel(Ga, wa, mu, fm_arr, fm is not None, d, forces, t_star, status)
+    if B >= PARALLEL_MIN_DECISIONS:
+        chunks = min(B, 4 * numba.get_num_threads())
+        minimax_kernel_parallel(Ga, wa, mu, fm_arr, fm is not None, d, forces, t_star, status, chunks)
+    else:
+        minimax_kernel(Ga, wa, mu, fm_arr, fm is not None, d, forces, t_star, status)
     bad = np.flatnonzero(status != 0)
     if bad.size:  # never seen in testing; keep the answer exact through HiGHS
         for b in bad:
@@ -164,7 +170,11 @@ def qp_distribution(
     x = np.empty((B, N2))
     status = np.empty(B, np.int64)
     fm_arr = fm if fm is not None else np.zeros(B)
-    qp_kernel(Ga, target, mu, fm_arr, fm is not None, x0, x, status)
+    if B >= PARALLEL_MIN_DECISIONS:
+        chunks = min(B, 4 * numba.get_num_threads())
+        qp_kernel_parallel(Ga, target, mu, fm_arr, fm is not None, x0, x, status, chunks)
+    else:
+        qp_kernel(Ga, target, mu, fm_arr, fm is not None, x0, x, status)
     bad = status != 0
     x[bad] = x0[bad]  # rank-deficient working set: keep the (feasible) minimax forces
     forces = x.reshape(B, N2 // 2, 2).copy()

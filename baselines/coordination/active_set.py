@@ -2,7 +2,8 @@
 
 The ablation of the authors' earlier centralized planner: minimum sum of squared finger forces
 ``min |F|^2`` under the constraints of eq. 37, solved exactly on ``F`` itself (Nocedal and Wright,
-Alg. 16.3) from the feasible minimax forces.
+Alg. 16.3) from the feasible minimax forces. :func:`qp_kernel_parallel` solves large batches in
+slices on numba's threads (from ``simplex.PARALLEL_MIN_DECISIONS`` decisions on).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -197,3 +198,14 @@ def qp_kernel(G, w, mu, fmax, has_fmax, x0, x_out, status):
         status[b] = st
         for j in range(N2):
             x_out[b, j] = x[j]
+
+
+@njit(cache=True, parallel=True)
+def qp_kernel_parallel(G, w, mu, fmax, has_fmax, x0, x_out, status, chunks):
+    """:func:`qp_kernel` threaded: the decisions in ``chunks`` contiguous slices solved side by side
+    (the same per-decision arithmetic, so the same answers bit for bit)."""
+    B = G.shape[0]
+    for c in prange(chunks):
+        lo = c * B // chunks
+        hi = (c + 1) * B // chunks
+        qp_kernel(G[lo:hi], w[lo:hi], mu[lo:hi], fmax[lo:hi], has_fmax, x0[lo:hi], x_out[lo:hi], status[lo:hi])

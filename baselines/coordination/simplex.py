@@ -5,7 +5,8 @@ Each finger force is a nonnegative combination of its two friction-cone edges,
 ``lam >= 0`` and the slack ``s = max_i F_in``. :func:`minimax_kernel` builds that LP per decision
 from a basis that is feasible by construction (no phase 1) and solves four objectives
 lexicographically (weighted infinity-norm wrench error, weighted 1-norm error, ``max_i F_in``,
-``sum_i F_in``); :func:`_simplex` is Dantzig pricing with Bland's rule after 50 pivots. The cone
+``sum_i F_in``); :func:`_simplex` is Dantzig pricing with Bland's rule after 50 pivots.
+:func:`minimax_kernel_parallel` solves large batches in slices on numba's threads. The cone
 edges and the force read-out are the compiled helpers of :mod:`coop_env.layout` (one formula for
 the environment and the solver).
 """
@@ -13,13 +14,16 @@ the environment and the solver).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from coop_env.layout import cone_edge_pair, edge_weights_to_force
 
 _TOL_D = 1e-10  # reduced-cost tolerance of the simplex
 _TOL_P = 1e-10  # smallest pivot element
 _MAX_ITER = 500
+#: batches from this size on are solved by :func:`minimax_kernel_parallel` (~2 us per decision, so
+#: the ~0.1 ms start of the thread pool is amortised)
+PARALLEL_MIN_DECISIONS = 256
 
 
 @njit(cache=True)
@@ -207,3 +211,15 @@ def minimax_kernel(G, w, mu, fmax, has_fmax, d, forces, t_out, status):
                 cost[j] = v if v > 0.0 else 0.0
         for i in range(N):
             forces[b, i, 0], forces[b, i, 1] = edge_weights_to_force(cost[2 * i], cost[2 * i + 1], mub)
+
+
+@njit(cache=True, parallel=True)
+def minimax_kernel_parallel(G, w, mu, fmax, has_fmax, d, forces, t_out, status, chunks):
+    """:func:`minimax_kernel` threaded: the decisions in ``chunks`` contiguous slices solved side by
+    side (the same per-decision arithmetic, so the same answers bit for bit)."""
+    B = G.shape[0]
+    for c in prange(chunks):
+        lo = c * B // chunks
+        hi = (c + 1) * B // chunks
+        minimax_kernel(G[lo:hi], w[lo:hi], mu[lo:hi], fmax[lo:hi], has_fmax, d[lo:hi], forces[lo:hi],
+                       t_out[lo:hi], status[lo:hi])
