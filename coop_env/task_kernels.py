@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from .friction import GRAVITY, fit_field, uniform_loads
+from .jit import entry_point  # noqa: F401  (re-exported for the core)
 from .layout import OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction
@@ -57,19 +58,6 @@ Outputs = namedtuple("Outputs", ["fb", "obs", "reward", "terminated", "truncated
                                  "ddqd", "fric", "power", "iters"])
 #: per-env Philox keys (B, 2) and block counters (B,)
 Streams = namedtuple("Streams", ["keys", "counters"])
-
-
-def entry_point(kernel, args: tuple):
-    """The compiled entry of ``kernel`` for the types of ``args`` (compiled or loaded from the
-    cache if needed). Calling it skips numba's per-call type dispatch, which costs ~7 us per step
-    for the bundles at B = 1 (typing each array of a namedtuple in Python); it must only get
-    arguments of exactly these types (the core passes its own arrays, of fixed dtypes and layouts).
-    Under a profiler the core calls the dispatcher instead, so profiles show the kernels' source."""
-    if not hasattr(kernel, "overloads"):  # NUMBA_DISABLE_JIT: a plain function
-        return kernel
-    sig = tuple(kernel.typeof_pyval(a) for a in args)
-    kernel.compile(sig)
-    return getattr(kernel.overloads.get(sig), "entry_point", None) or kernel
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -18,8 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, typeof
 
+from .jit import entry_point
 from .registry import Names, register
 
 N_SIN = 3
@@ -189,13 +190,21 @@ def _start(ids, u, params, q0, fixed, start):
         q0[i, 2] += -0.05 + 0.1 * u[j, 5]
 
 
+_SAMPLE_ENTRIES: dict[tuple, Callable] = {}
+
+
 def sample_batch(task: Task, ids: np.ndarray, u: np.ndarray, params: np.ndarray, q0: np.ndarray) -> None:
     """Episode parameters ``params[ids]`` (3, N_PARAMS) and start poses ``q0[ids]`` of ``task`` from
     the rows of ``u`` (len(ids), N_DRAWS) (``ids`` int64, distinct)."""
     _begin(ids, u, params, task.random_pose)
-    sample = task.sample
-    for j in range(ids.shape[0]):
-        sample(u[j], params[ids[j]])
+    if ids.shape[0]:
+        args = (u[0], params[0])
+        key = (task.sample, *(typeof(a) for a in args))
+        sample = _SAMPLE_ENTRIES.get(key)
+        if sample is None:  # the compiled entry for these array types: no type dispatch per env
+            sample = _SAMPLE_ENTRIES[key] = entry_point(task.sample, args)
+        for uj, i in zip(u, ids.tolist()):
+            sample(uj, params[i])
     fixed = task.start is not None
     _start(ids, u, params, q0, fixed, np.asarray(task.start if fixed else (0.0, 0.0, 0.0), dtype=float))
 

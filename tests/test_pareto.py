@@ -60,15 +60,3 @@ def test_tiny_sweep_writes_the_front(tmp_path):
     # the finished run is not trained again
     assert jobs(tmp_path, ["paper"], ["centralized-wrench"], [0.5], [0], 128, ["--max-cycles", "30"], []) == []
 
-
-def test_concurrent_trainings_share_the_simulator_threads(monkeypatch):
-    import os
-
-    from train.pareto import job_env
-
-    cores = len(os.sched_getaffinity(0))
-    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
-    assert job_env(2)["NUMBA_NUM_THREADS"] == str(max(1, cores // 2))
-    assert job_env(1)["NUMBA_NUM_THREADS"] == str(cores)
-    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")  # the user's setting wins
-    assert job_env(1)["NUMBA_NUM_THREADS"] == "1"

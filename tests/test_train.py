@@ -28,10 +28,16 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     cfg = make_config(**CFG)
     out = {}
+    import numba
+    import torch
+
+    threads = numba.get_num_threads(), torch.get_num_threads()
     for name, mode, res in (("shared", "shared", False), ("ctde", "ctde", False),
                             ("residual", "shared", True)):
         out[name] = root / name
         train(cfg, tiny(mode, res), out[name], progress_bar=False, verbose=0)
+    # train() runs on its own thread settings (sim_threads, torch_threads) and restores the caller's
+    assert (numba.get_num_threads(), torch.get_num_threads()) == threads
     # centralized through the command line
     out["centralized"] = root / "centralized"
     rc = main(["train", "--mode", "centralized", "--timesteps", "512", "--seed", "1",
@@ -204,42 +210,3 @@ def test_lean_rollouts_equal_sb3_rollouts():
         np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-6, err_msg=k)
     assert a.episode_starts[10].all() and a.episode_starts[20].all()  # two time-limit truncations
 
-
-@pytest.mark.parametrize("mode,policy", [("shared", "MlpPolicy"), ("ctde", "ctde")])
-def test_lean_update_equals_sb3_update(mode, policy):
-    """LeanPPO's update (tensors once per update, direct Gaussian log-probability) leaves the
-    same parameters and logged losses as SB3's ``PPO.train`` on the same rollout."""
-    import torch as th
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    from train.policies import CTDEPolicy
-    from train.ppo import _lean_ppo_class
-    from train.sb3_vec import CoopPushVecEnv
-
-    cfg = make_config(**{**CFG, "max_cycles": 10, "termination": None})
-    results = []
-    for cls in (PPO, _lean_ppo_class()):
-        venv0 = CoopPushVecEnv(4, config=cfg, mode=mode, seed=3)
-        venv = VecNormalize(VecMonitor(venv0))
-        kw: dict = dict(net_arch=[16, 16], log_std_init=-0.5)
-        if policy == "ctde":
-            kw["actor_obs_dim"] = venv0.obs_dim
-        model = cls(CTDEPolicy if policy == "ctde" else "MlpPolicy", venv, n_steps=25, batch_size=60,
-                    n_epochs=3, seed=3, device="cpu", policy_kwargs=kw)
-        model._setup_learn(300, CallbackList([]))
-        cb = CallbackList([])
-        cb.init_callback(model)
-        assert model.collect_rollouts(model.env, cb, model.rollout_buffer, 25)
-        before = model.policy.action_net.weight.detach().clone()
-        model.train()
-        assert not th.equal(before, model.policy.action_net.weight)  # the update moved the actor
-        logged = dict(model.logger.name_to_value)
-        results.append(({k: v.detach().clone() for k, v in model.policy.state_dict().items()}, logged))
-    (pa, la), (pb, lb) = results
-    for k in pa:
-        th.testing.assert_close(pa[k], pb[k], rtol=1e-6, atol=1e-7, msg=k)
-    for k in ("train/policy_gradient_loss", "train/value_loss", "train/approx_kl", "train/clip_fraction",
-              "train/entropy_loss", "train/loss", "train/std"):
-        assert la[k] == pytest.approx(lb[k], rel=1e-5, abs=1e-7), k

@@ -100,7 +100,8 @@ def test_train_config_fields_documented_and_validated():
     for kw, word in (({"mode": "x"}, "mode"), ({"seed": -1}, "seed"), ({"n_envs": 0}, "n_envs"),
                      ({"gamma": 1.5}, "gamma"), ({"net_arch": []}, "net_arch"),
                      ({"action": "torque"}, "action"), ({"action": "wrench"}, "centralized"),
-                     ({"activation": "gelu"}, "activation"), ({"eval_freq": -1}, "eval_freq")):
+                     ({"activation": "gelu"}, "activation"), ({"eval_freq": -1}, "eval_freq"),
+                     ({"sim_threads": 0}, "sim_threads")):
         with pytest.raises(ValueError, match=word):
             TrainConfig(**kw)
     assert TrainConfig().log_std == -0.5 and TrainConfig(residual=True).log_std == -1.0

@@ -140,6 +140,11 @@ class TrainConfig:
     trainings at once, a busy machine: 2 threads then collapse to a fraction of the speed); on an
     idle 2-core machine 2 threads measured 1.3x faster"""
 
+    sim_threads: int = 1
+    """simulator (numba) threads while training: the training batch steps in a fraction of a
+    millisecond on one thread, and a second thread competes with torch for the cores (see
+    docs/performance.md, "Training throughput")"""
+
     def __post_init__(self) -> None:
         if isinstance(self.net_arch, tuple):
             self.net_arch = list(self.net_arch)
@@ -159,7 +164,7 @@ class TrainConfig:
         if not _is_int(self.seed) or not 0 <= self.seed < TRAIN_SEED_LIMIT:
             raise ValueError(f"seed must be an int in [0, {TRAIN_SEED_LIMIT}), got {self.seed!r}")
         for name in ("timesteps", "n_envs", "n_steps", "n_minibatches", "n_epochs", "eval_episodes",
-                     "checkpoint_freq", "torch_threads"):
+                     "checkpoint_freq", "torch_threads", "sim_threads"):
             v = getattr(self, name)
             if not _is_int(v) or v < 1:
                 raise ValueError(f"{name} must be a positive int, got {v!r}")

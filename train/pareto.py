@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import subprocess
 import sys
@@ -116,25 +115,14 @@ def jobs(out: str | Path, presets: list[str], methods: list[str], weights: list[
     return todo
 
 
-def job_env(n_jobs: int) -> dict[str, str]:
-    """The environment of one of ``n_jobs`` concurrent trainings: the simulator's thread pool
-    (numba) gets the cores shared out, ``NUMBA_NUM_THREADS`` unless set (measured on 2 cores, 2 jobs:
-    with 2 simulator threads each, the rollouts ran 7 times slower than alone)."""
-    cores = len(os.sched_getaffinity(0))
-    return {**os.environ, "NUMBA_NUM_THREADS": os.environ.get(
-        "NUMBA_NUM_THREADS", str(max(1, cores // max(1, n_jobs))))}
-
-
 def _train_all(todo: list[tuple[Path, list[str]]], n_jobs: int, log) -> None:
-    env = job_env(n_jobs)
-
     def one(item: tuple[Path, list[str]]) -> tuple[Path, int, float]:
         d, argv = item
         d.parent.mkdir(parents=True, exist_ok=True)
         t0 = time.time()
         with open(d.parent / f"{d.name}.log", "a") as f:
             rc = subprocess.run([sys.executable, "-m", "train.cli", *argv], stdout=f,
-                                stderr=subprocess.STDOUT, env=env).returncode
+                                stderr=subprocess.STDOUT).returncode
         return d, rc, time.time() - t0
 
     with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as ex:

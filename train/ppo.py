@@ -37,7 +37,7 @@ where no episode ended; evaluation on the held-out validation seeds runs our eva
 once (no second pass through SB3's ``EvalCallback``) and its time is kept out of the training
 wall clock (``train_wall_s`` in ``eval_log.csv``); Adam runs fused (one kernel for all parameters;
 SB3's default loops over the parameter tensors, measured 4-10x slower per optimizer step);
-torch runs ``torch_threads`` threads (1).
+torch runs ``torch_threads`` threads (1) and the simulator ``sim_threads`` (1).
 
 Checkpoints (``--out DIR``): ``model.zip`` (SB3), ``vecnormalize.pkl`` (SB3's VecNormalize
 pickle, for SB3 users), ``normalization.npz`` (the same statistics as plain arrays, what we load),
@@ -53,12 +53,12 @@ and loads weights with ``torch.load(weights_only=True)``; nothing is unpickled.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
-import math
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -141,6 +141,23 @@ class _Stop:
             signal.signal(s, h)
 
 
+@contextlib.contextmanager
+def training_threads(tc: TrainConfig) -> Iterator[None]:
+    """Run the block with ``tc.torch_threads`` torch threads and ``tc.sim_threads`` simulator
+    (numba) threads (at most the ``NUMBA_NUM_THREADS`` numba started with); both restored after."""
+    import numba
+    import torch
+
+    old_torch, old_sim = torch.get_num_threads(), numba.get_num_threads()
+    try:
+        torch.set_num_threads(tc.torch_threads)
+        numba.set_num_threads(min(tc.sim_threads, numba.config.NUMBA_NUM_THREADS))
+        yield
+    finally:
+        torch.set_num_threads(old_torch)
+        numba.set_num_threads(old_sim)
+
+
 def _obs_norm_dict(vn) -> dict[str, Any]:
     return {"obs_mean": vn.obs_rms.mean.astype(np.float64), "obs_var": vn.obs_rms.var.astype(np.float64),
             "clip_obs": float(vn.clip_obs), "epsilon": float(vn.epsilon)}
@@ -184,9 +201,7 @@ def _lean_ppo_class() -> type:
         return _CLASSES["LeanPPO"]
     import torch as th
     from stable_baselines3 import PPO
-    from stable_baselines3.common.distributions import DiagGaussianDistribution
-    from stable_baselines3.common.utils import explained_variance, obs_as_tensor
-    from torch.nn import functional as F
+    from stable_baselines3.common.utils import obs_as_tensor
 
     class LeanPPO(PPO):
         """SB3 PPO whose rollout collection does per step what SB3's does, vectorised: one
@@ -247,92 +262,12 @@ def _lean_ppo_class() -> type:
             callback.on_rollout_end()
             return True
 
-        def _lean_update_ok(self) -> bool:
-            return (isinstance(self.policy.action_dist, DiagGaussianDistribution)
-                    and not self.use_sde and self.clip_range_vf is None and self.target_kl is None
-                    and self.normalize_advantage and self.batch_size > 1)
-
         def train(self) -> None:
-            """SB3's ``PPO.train`` with the same arithmetic in the same order (the same
-            parameters after an update, ``tests/test_train.py``), minus its per-minibatch overhead:
-            the rollout is turned into tensors once per update instead of once per minibatch, the
-            Gaussian log-probability is computed directly instead of through a
-            ``torch.distributions.Normal`` built per minibatch, and the logged losses are read
-            once per update instead of five ``.item()`` calls per minibatch."""
             t0 = time.perf_counter()
             try:
-                return super().train() if not self._lean_update_ok() else self._lean_update()
+                super().train()
             finally:
                 self._add_phase("update", t0)
-
-        def _lean_update(self) -> None:
-            policy, buf = self.policy, self.rollout_buffer
-            policy.set_training_mode(True)
-            self._update_learning_rate(policy.optimizer)
-            clip_range = self.clip_range(self._current_progress_remaining)
-            if not buf.generator_ready:
-                for name in ("observations", "actions", "values", "log_probs", "advantages", "returns"):
-                    buf.__dict__[name] = buf.swap_and_flatten(buf.__dict__[name])
-                buf.generator_ready = True
-            obs_all = th.as_tensor(buf.observations)
-            act_all = th.as_tensor(buf.actions.astype(np.float32, copy=False))
-            old_lp_all = th.as_tensor(buf.log_probs.reshape(-1))
-            adv_all = th.as_tensor(buf.advantages.reshape(-1))
-            ret_all = th.as_tensor(buf.returns.reshape(-1))
-            n, bs = buf.buffer_size * buf.n_envs, self.batch_size
-            half_log_2pi = math.log(math.sqrt(2 * math.pi))
-            logs: list[th.Tensor] = []  # per minibatch: pg loss, clip fraction, value loss, entropy loss, kl
-            for _ in range(self.n_epochs):
-                indices = th.as_tensor(np.random.permutation(n))  # SB3's RolloutBuffer.get, per epoch
-                for start in range(0, n, bs):
-                    idx = indices[start:start + bs]
-                    obs, actions, old_lp = obs_all[idx], act_all[idx], old_lp_all[idx]
-                    features = policy.extract_features(obs)
-                    if policy.share_features_extractor:
-                        latent_pi, latent_vf = policy.mlp_extractor(features)
-                    else:
-                        latent_pi = policy.mlp_extractor.forward_actor(features[0])
-                        latent_vf = policy.mlp_extractor.forward_critic(features[1])
-                    mean = policy.action_net(latent_pi)
-                    values = policy.value_net(latent_vf).flatten()
-                    # DiagGaussianDistribution.log_prob = torch Normal's formula, summed over dims
-                    scale = th.ones_like(mean) * policy.log_std.exp()
-                    log_prob = (-((actions - mean) ** 2) / (2 * scale ** 2) - scale.log()
-                                - half_log_2pi).sum(dim=1)
-                    entropy = (0.5 + half_log_2pi + scale.log()).sum(dim=1)
-                    advantages = adv_all[idx]
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-                    ratio = th.exp(log_prob - old_lp)
-                    policy_loss = -th.min(advantages * ratio,
-                                          advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)).mean()
-                    value_loss = F.mse_loss(ret_all[idx], values)
-                    entropy_loss = -th.mean(entropy)
-                    loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-                    with th.no_grad():
-                        log_ratio = log_prob - old_lp
-                        logs.append(th.stack([policy_loss, th.mean((th.abs(ratio - 1) > clip_range).float()),
-                                              value_loss, entropy_loss,
-                                              th.mean((th.exp(log_ratio) - 1) - log_ratio)]))
-                    policy.optimizer.zero_grad()
-                    loss.backward()
-                    th.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
-                    policy.optimizer.step()
-                self._n_updates += 1
-            per_batch = th.stack(logs)
-            pg, clip_frac, v_loss, ent_loss, _ = per_batch.mean(dim=0).tolist()
-            per_epoch = (n + bs - 1) // bs
-            kl = per_batch[-per_epoch:, 4].mean().item()  # SB3 logs the last epoch's mean KL
-            self.logger.record("train/entropy_loss", ent_loss)
-            self.logger.record("train/policy_gradient_loss", pg)
-            self.logger.record("train/value_loss", v_loss)
-            self.logger.record("train/approx_kl", kl)
-            self.logger.record("train/clip_fraction", clip_frac)
-            self.logger.record("train/loss", loss.item())
-            self.logger.record("train/explained_variance",
-                               explained_variance(buf.values.flatten(), buf.returns.flatten()))
-            self.logger.record("train/std", th.exp(policy.log_std).mean().item())
-            self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-            self.logger.record("train/clip_range", clip_range)
 
     _CLASSES["LeanPPO"] = LeanPPO
     return LeanPPO
@@ -346,7 +281,15 @@ def train(env_cfg: EnvConfig, tc: TrainConfig | dict[str, Any], out: str | Path,
     contents. ``tc``: a :class:`train.config.TrainConfig` (a dict is read with
     :meth:`TrainConfig.from_dict`); ``callbacks``: extra SB3 callbacks; ``stop_when(row)``: called
     with each ``eval_log.csv`` row, training stops (and checkpoints) when it returns True."""
-    import torch
+    tc = TrainConfig.from_dict(tc) if isinstance(tc, dict) else tc
+    tc.validate()
+    with training_threads(tc):
+        return _train(env_cfg, tc, out, resume, progress_bar, verbose, name, callbacks, stop_when)
+
+
+def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, progress_bar: bool,
+           verbose: int, name: str | None, callbacks: list | None,
+           stop_when: Callable[[dict[str, Any]], bool] | None) -> dict[str, Any]:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -355,10 +298,7 @@ def train(env_cfg: EnvConfig, tc: TrainConfig | dict[str, Any], out: str | Path,
     from .policies import ACTIVATIONS, CTDEPolicy
     from .wrench import make_trained_policy, vec_env_class
 
-    tc = TrainConfig.from_dict(tc) if isinstance(tc, dict) else tc
-    tc.validate()
     out = Path(out)
-    torch.set_num_threads(tc.torch_threads)
     mode = tc.mode
     meta: dict[str, Any]
     done_env_steps = 0

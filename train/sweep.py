@@ -175,14 +175,9 @@ def _trial(config: dict[str, Any]) -> None:
         meta = rllib.train(cfg, tc, run_dir, resume=resume, verbose=0,
                            on_checkpoint=lambda d, m: report(d, m) if m["timesteps_done"] < tc["timesteps"] else None)
     else:
-        import numba
         from stable_baselines3.common.callbacks import BaseCallback
 
         from . import ppo
-
-        # the simulator's threads: the trial's CPUs (Ray sets torch's, OMP_NUM_THREADS, itself);
-        # trials sharing cores with more threads each slow each other down several times
-        numba.set_num_threads(max(1, min(numba.get_num_threads(), int(spec["cpus"]))))
 
         class Report(BaseCallback):
             """Reports each checkpoint that train.ppo commits to Tune."""
