@@ -417,6 +417,16 @@ class CoopPushCore:
         finger slips beyond it)."""
         return self._finish(self._advance(self._check_actions(forces, autoreset), False), autoreset)
 
+    def truncate(self, env_ids: Any) -> None:
+        """End the episodes of ``env_ids`` now (a time limit decided outside the core, e.g. a
+        training's staggered first episodes): :meth:`reset_done` then resets them with the rest."""
+        ids = np.atleast_1d(np.asarray(env_ids))
+        if ids.dtype == np.bool_:
+            ids = np.flatnonzero(ids)
+        if ids.dtype.kind not in "iu" or (ids.size and (ids.min() < 0 or ids.max() >= self.num_envs)):
+            raise ValueError(f"env_ids must be indices in [0, {self.num_envs}), got {env_ids!r}")
+        self.done[ids] = True
+
     def reset_done(self, obs: np.ndarray | None = None, final_state: bool = True
                    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reset the envs that are done (``done``: terminated or truncated in their last step).

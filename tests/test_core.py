@@ -116,3 +116,19 @@ def test_compiled_kernels_are_loaded_from_the_cache_in_a_new_process():
             "          for k in ('step_serial', 'step_parallel', 'reset_serial', 'post_serial')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.stdout.strip().splitlines()[-1] == "True", out.stdout + out.stderr
+
+
+def test_truncate_marks_envs_for_reset_done():
+    """A truncation decided outside the core (``truncate``) is reset by ``reset_done`` with the
+    core's own dones; bad indices are refused."""
+    core = CoopPushCore(num_envs=4, task="circle", preset="pressure")
+    obs0 = core.reset(seed=1)
+    obs, *_ = core.step(np.zeros((4, core.n_fingers, 2)))
+    core.truncate([2])
+    out, final = core.reset_done(obs)
+    assert final["reset_ids"].tolist() == [2]
+    np.testing.assert_array_equal(final["final_obs"][0], obs[2])
+    assert not np.array_equal(out[2], obs[2]) and np.array_equal(out[0], obs[0])
+    assert not core.done.any() and obs0.shape == out.shape
+    with pytest.raises(ValueError, match="env_ids"):
+        core.truncate([4])

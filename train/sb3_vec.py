@@ -217,20 +217,22 @@ class CoopPushVecEnv(VecEnv):
         spe = self.slots_per_env
         self._ep_len += 1
         if self.stagger:
-            truncated = truncated | ((self._cut > 0) & (self._ep_len >= self._cut) & ~terminated)
+            cut = (self._cut > 0) & (self._ep_len >= self._cut) & ~terminated
+            truncated = truncated | cut
+            self.core.truncate(cut)
         done_env = terminated | truncated
         rewards = np.repeat(reward.astype(np.float32), spe)
         dones = np.repeat(done_env, spe)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if done_env.any():
-            ids = np.flatnonzero(done_env)
-            final = self.to_slots(obs, self.core.state() if self.mode == "ctde" else None)
-            for j in ids:
+        if done_env.any():  # the core's autoreset; here only its results turned into SB3's infos
+            obs, final = self.core.reset_done(obs, final_state=self.mode == "ctde")
+            ids = final["reset_ids"]
+            last = self.to_slots(final["final_obs"], final.get("final_state"))
+            for r, j in enumerate(ids):
                 trunc = bool(truncated[j] and not terminated[j])
-                for k in range(j * spe, (j + 1) * spe):
-                    infos[k]["terminal_observation"] = final[k].copy()
-                    infos[k]["TimeLimit.truncated"] = trunc
-            obs = self.core.reset(env_ids=ids)
+                for s in range(spe):
+                    infos[j * spe + s]["terminal_observation"] = last[r * spe + s]
+                    infos[j * spe + s]["TimeLimit.truncated"] = trunc
             self._ep_len[ids] = 0
             self._cut[ids] = 0
             if self.base_policy is not None:
