@@ -6,8 +6,8 @@
 #   2. the Pareto front (`coop-push pareto`): force weights 0, 0.2, 0.5, 1, 2 x 4 methods x
 #      presets {pressure, paper} x 5 seeds.
 # Cost on 2 CPU cores, two trainings at a time, from the per-run times of the Pareto runs of
-# 2026-12-15 (37 s per 500k-step run with two at once): about 36 s of machine time per 1M-step run,
-# so about 5.4 h for the 540 sweep runs and 2 h for the 200 Pareto runs, plus the evaluations.
+# 2026-12-15 (about 16 s of machine time per 500k-step run): about 5 h for the 540 sweep runs and
+# 2 h for the 200 Pareto runs at 1M steps, plus the evaluations; not yet run in full.
 # Environment: OUT (default runs/results), TIMESTEPS (default 1000000), SEEDS (default 0..9),
 # PARETO_SEEDS (default 0..4), TASKS and PRESETS (of the sweeps; default as above, smaller for a
 # smoke run), ADDRESS (a Ray cluster to run on; default an embedded local Ray), RESUME=1 (continue

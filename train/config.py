@@ -141,9 +141,9 @@ class TrainConfig:
     idle 2-core machine 2 threads measured 1.3x faster"""
 
     sim_threads: int = 1
-    """simulator (numba) threads while training: the training batch steps in a fraction of a
-    millisecond on one thread, and a second thread competes with torch for the cores (see
-    docs/performance.md, "Training throughput")"""
+    """simulator (numba) threads while training: one steps the training batch as fast as two
+    (docs/performance.md, "Training throughput"), and a training cannot then stall on a starved
+    second thread when more processes than cores are busy"""
 
     def __post_init__(self) -> None:
         if isinstance(self.net_arch, tuple):
