@@ -43,8 +43,9 @@ date -u +%FT%TZ > "$OUT/finished_at"
 mkdir -p docs/results
 for task in "${TASKS[@]}"; do
   for preset in "${PRESETS[@]}"; do
-    for f in learning_curves tracking forces metrics; do
-      cp "$OUT/$task/report-$preset/$f.png" "docs/results/$task-$preset-$f.png"
+    for f in learning_curves tracking forces metrics; do  # learning curves: runs with evaluations
+      src="$OUT/$task/report-$preset/$f.png"
+      if [ -f "$src" ]; then cp "$src" "docs/results/$task-$preset-$f.png"; fi
     done
   done
 done
