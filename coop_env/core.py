@@ -15,6 +15,7 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import PressureField, polygon_quadrature
+from .jit import entry_point
 from .layout import (
     ACC_SCALE,
     OBS_SHARED,
@@ -39,7 +40,6 @@ from .task_kernels import (
     State,
     Streams,
     TaskSpec,
-    entry_point,
     fit_fields,
     post_parallel,
     post_serial,

@@ -21,7 +21,6 @@ import numpy as np
 from numba import njit, prange
 
 from .friction import GRAVITY, fit_field, uniform_loads
-from .jit import entry_point  # noqa: F401  (re-exported for the core)
 from .layout import OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction

@@ -209,20 +209,22 @@ def _lean_ppo_class() -> type:
         and on the batched core all environments of a batch truncate at the same step), the
         episode-info buffer updated from the finished slots only. Box actions, no SDE."""
 
-        #: seconds spent collecting rollouts (callbacks included) and updating the networks
-        phase_s: dict[str, float]
+        def _setup_model(self) -> None:
+            super()._setup_model()
+            #: seconds spent collecting rollouts (callbacks included) and updating the networks
+            self.phase_s = {"rollout": 0.0, "update": 0.0}
 
-        def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        @contextlib.contextmanager
+        def _timed(self, phase: str) -> Iterator[None]:
             t0 = time.perf_counter()
             try:
-                return self._collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+                yield
             finally:
-                self._add_phase("rollout", t0)
+                self.phase_s[phase] += time.perf_counter() - t0
 
-        def _add_phase(self, name: str, t0: float) -> None:
-            if not hasattr(self, "phase_s"):
-                self.phase_s = {"rollout": 0.0, "update": 0.0}
-            self.phase_s[name] += time.perf_counter() - t0
+        def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+            with self._timed("rollout"):
+                return self._collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
 
         def _collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
             assert self._last_obs is not None, "No previous observation was provided"
@@ -263,11 +265,8 @@ def _lean_ppo_class() -> type:
             return True
 
         def train(self) -> None:
-            t0 = time.perf_counter()
-            try:
+            with self._timed("update"):
                 super().train()
-            finally:
-                self._add_phase("update", t0)
 
     _CLASSES["LeanPPO"] = LeanPPO
     return LeanPPO
@@ -421,7 +420,7 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
         meta["signal"] = stop.signal
         meta["stopped_early"] = bool(control.done)
         meta["wall_clock_s"], meta["train_wall_s"] = clocks()
-        phases = getattr(model, "phase_s", {"rollout": 0.0, "update": 0.0})
+        phases = model.phase_s
         # where the training time went: rollouts (simulator + policy inference) and updates
         meta["rollout_wall_s"] = float(meta.get("rollout_wall_s", 0.0)) + phases["rollout"] - eval_time[0]
         meta["update_wall_s"] = float(meta.get("update_wall_s", 0.0)) + phases["update"]

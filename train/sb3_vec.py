@@ -128,7 +128,6 @@ class CoopPushVecEnv(VecEnv):
         self._seed = None if seed is None else int(seed)
         self.fixed_seed = bool(fixed_seed)
         self.stagger = bool(stagger)
-        self._ep_len = np.zeros(M, dtype=np.int64)
         self._cut = np.zeros(M, dtype=np.int64)  # > 0: end this env's episode at this length
         self._actions: np.ndarray | None = None
         self.base_policy = baseline_policy
@@ -180,7 +179,6 @@ class CoopPushVecEnv(VecEnv):
     def reset(self):
         seed = self._seed
         self._obs = self.core.reset(seed=seed)
-        self._ep_len[:] = 0
         self._cut[:] = 0
         if self.stagger:  # first episodes cut at random lengths (from the reset's seed)
             rng = np.random.default_rng(np.random.SeedSequence([0 if seed is None else seed, 7]))
@@ -215,9 +213,8 @@ class CoopPushVecEnv(VecEnv):
         self._actions = None
         obs, reward, terminated, truncated, _info = self.core.step(a)
         spe = self.slots_per_env
-        self._ep_len += 1
         if self.stagger:
-            cut = (self._cut > 0) & (self._ep_len >= self._cut) & ~terminated
+            cut = (self._cut > 0) & (self.core.steps >= self._cut) & ~terminated
             truncated = truncated | cut
             self.core.truncate(cut)
         done_env = terminated | truncated
@@ -233,7 +230,6 @@ class CoopPushVecEnv(VecEnv):
                 for s in range(spe):
                     infos[j * spe + s]["terminal_observation"] = last[r * spe + s]
                     infos[j * spe + s]["TimeLimit.truncated"] = trunc
-            self._ep_len[ids] = 0
             self._cut[ids] = 0
             if self.base_policy is not None:
                 self.base_policy.reset(ids)
