@@ -14,6 +14,11 @@ from train.config import METHODS
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "docs" / "results.sh"
 
+
+def script_methods() -> list[str]:
+    """The learned methods of the script's sweeps (its ``METHODS=(...)`` line)."""
+    return re.search(r"^METHODS=\(([^)]*)\)", SCRIPT.read_text(), re.M).group(1).split()
+
 # records its argv; a `pareto` call writes the plot the script copies, a `sweep` the report plots
 RECORDER = """#!/usr/bin/env bash
 echo "$*" >> "$COOP_PUSH_LOG"
@@ -56,7 +61,7 @@ def test_script_parses():
 
 def test_names_in_the_script_exist():
     text = SCRIPT.read_text()
-    methods = re.search(r"^METHODS=\(([^)]*)\)", text, re.M).group(1).split()
+    methods = script_methods()
     pareto = re.search(r"coop-push pareto .*?--methods ([^\\]*)\\", text, re.S).group(1).split()
     assert methods and pareto
     assert set(methods + pareto) <= set(METHODS)
@@ -73,8 +78,7 @@ def test_one_sweep_per_cell_then_no_pareto(sandbox):
         assert f"--out {root / 'out'}/{task}-paper " in call
         assert "--timesteps 500000" in call and "--presets paper --seeds 0 1" in call
         assert f"--env-args --task {task}" in call and "--split both" in call
-        assert "--methods " + " ".join(re.search(r"^METHODS=\(([^)]*)\)", SCRIPT.read_text(),
-                                                  re.M).group(1).split()) in call
+        assert "--methods " + " ".join(script_methods()) in call
     assert (root / "docs" / "results" / "circle-paper-metrics.png").exists()
     log = (root / "out" / "times.log").read_text()
     assert "start sweep circle paper" in log and "end sweep hold paper" in log and "pareto" not in log
