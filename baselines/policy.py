@@ -13,7 +13,7 @@ is an upper bound by construction). The two levels of the planner (Section III):
 | --- | --- | --- | --- |
 | ``baseline`` | NN-H-inf (eq. 27-29, adaptive ``f_hat``) | minimax LP (eq. 37) | no |
 | ``pd-lp`` | ``u0`` only, no network | minimax LP | no |
-| ``oracle`` | exact linearisation, true friction, mass, inertia | minimax (true mu_f) | yes, core= |
+| ``oracle`` | exact linearisation, true friction, mass, inertia | minimax (reachable true mu_f) | yes, core= |
 | ``qp`` | NN-H-inf | minimum sum of squared forces | no |
 
 Sampling (docs/design.md, erratum 8): the policy acts every ``config.control_dt`` with the forces held.
@@ -25,6 +25,10 @@ baseline's default rho.
 
 No wind-up: whenever the coordination flags a wrench as unreachable (finite ``f_max``), the
 adaptation of that environment is frozen for the step (``anti_windup=True``, the default).
+
+The oracle's LP uses the finger cone the action space can apply (:func:`coop_env.layout.reachable_mu`):
+the true ``mu_f``, capped at the nominal one in the normalised action mode, whose ``a1`` scales the
+nominal cone.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig, grasp_matrix, make_config
-from coop_env.layout import agent_names, forces_to_actions, state_layout
+from coop_env.layout import agent_names, forces_to_actions, reachable_mu, state_layout
 
 from . import hinf
 from .hinf import (
@@ -255,7 +259,7 @@ class PlannerPolicy:
         s = np.asarray(state, dtype=float)
         u = self.wrench(s)
         G = grasp_matrix(self.W, s[:, self._state.pose][:, 2])
-        mu = self.core.mu_f_true if self.oracle else self.mu_f
+        mu = reachable_mu(self.cfg, self.core.mu_f_true) if self.oracle else self.mu_f
         finite = np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(G), axis=(1, 2))
         if not finite.all():  # a diverged env (its episode ends): push with zero force
             u = np.where(finite[:, None], u, 0.0)

@@ -29,6 +29,7 @@ __all__ = [
     "obs_layout", "state_layout", "obs_dim", "state_dim", "observation_table", "state_table",
     "AGENT_PREFIX", "agent_names", "agent_index", "INFO_KEYS", "AGENT_INFO_KEYS",
     "ACTION_DIM", "action_to_force", "clip_to_cone", "actions_to_forces", "forces_to_actions",
+    "reachable_mu",
     "cone_edge_pair", "edge_weights_to_force", "cone_edges",
 ]
 
@@ -298,6 +299,14 @@ def forces_to_actions(forces: Any, cfg: Any) -> np.ndarray:
     den = cfg.mu_f * fn
     a1 = np.where(den > 1e-12, ft / np.where(den > 1e-12, den, 1.0), 0.0)
     return np.stack([a0, np.clip(a1, -1.0, 1.0)], axis=-1)
+
+
+def reachable_mu(cfg: Any, mu_true: Any) -> np.ndarray:
+    """Friction coefficient of the cone of forces the action space can apply with true finger
+    friction ``mu_true``: ``min(mu_true, mu_f)`` in the normalised mode (``|F_t| <= mu_f F_n`` by
+    construction, then clipped to the true cone), ``mu_true`` in force mode."""
+    mu = np.asarray(mu_true, dtype=np.float64)
+    return np.minimum(mu, float(cfg.mu_f)) if cfg.action_mode == "normalized" else mu.copy()
 
 
 # ---------------------------------------------------------------------- friction-cone edges

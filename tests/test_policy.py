@@ -169,6 +169,29 @@ def test_oracle_and_qp():
     assert np.all((lp.last_forces**2).sum((1, 2)) >= (qp.last_forces**2).sum((1, 2)) - 1e-6)
 
 
+@pytest.mark.parametrize("action_mode", ["normalized", "force"])
+def test_oracle_plans_only_forces_the_action_space_applies(action_mode):
+    """With finger friction above the nominal (``hard``'s ``mu_f_scale`` > 1) the normalised actions
+    only reach the nominal cone: the oracle's LP must plan inside it, so that every planned force is
+    the force the simulator applies."""
+    from coop_env.layout import actions_to_forces, reachable_mu
+
+    core = CoopPushCore(2, config=make_config(task="circle", preset="hard", action_mode=action_mode))
+    obs = core.reset(seed=3, options={"mu_f_scale": np.array([1.3, 0.7])})
+    cap = reachable_mu(core.cfg, core.mu_f_true)
+    if action_mode == "normalized":
+        np.testing.assert_allclose(cap, [core.cfg.mu_f, 0.7 * core.cfg.mu_f])
+    else:
+        np.testing.assert_allclose(cap, core.mu_f_true)
+    pol = make_policy("oracle", core.cfg, 2, core=core)
+    pol.reset(None)
+    for _ in range(100):
+        a = pol.act_batch(obs, core.state())
+        applied = actions_to_forces(a, core.cfg, mu_true=core.mu_f_true[:, None])
+        np.testing.assert_allclose(applied, pol.last_forces, atol=1e-6)
+        obs, *_ = core.step(a)
+
+
 def test_four_fingers_without_redesign():
     """The coordination level scales to more fingers with the same wrench controller (Sec. V)."""
     contacts = [{"edge": 2, "s": 1 / 3}, {"edge": 1, "s": 2 / 3}, {"edge": 0, "s": 0.3},
