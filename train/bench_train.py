@@ -13,7 +13,8 @@ seeds with the range (min, max):
 - ``update_percent``: the percentage of the training time spent in the network updates (the rest is
   the rollouts: simulator and policy inference); ``rollout_steps_per_s`` and
   ``update_steps_per_s``: the env-steps/s the rollouts alone and the updates alone would allow
-  (the training rate is their harmonic combination, so it stays below both);
+  (the training rate is their harmonic combination, so it stays below both; with ``overlap``
+  the two run at once and the rate approaches the slower one);
 - ``steps_to_planner``: environment steps until the planner's tracking (not affected by the
   machine's load; resolution ``--eval-freq``);
 - ``seconds_to_planner``: training wall clock until then (evaluation pauses left out);
@@ -148,8 +149,11 @@ def _phases(meta: dict[str, Any], steps: int) -> dict[str, float]:
     """Where the training time went: the share of the network updates, and the env-steps/s that
     the rollouts alone (simulator + policy inference) and the updates alone would allow."""
     ro, up = float(meta.get("rollout_wall_s", math.nan)), float(meta.get("update_wall_s", math.nan))
+    # with overlap the learner's rollout time is its wait for the worker; the rollouts alone are
+    # the worker's collection time
+    alone = float(meta.get("worker_rollout_s", ro))
     return {"update_percent": 100 * up / (ro + up) if ro + up > 0 else math.nan,
-            "rollout_steps_per_s": steps / ro if ro > 0 else math.nan,
+            "rollout_steps_per_s": steps / alone if alone > 0 else math.nan,
             "update_steps_per_s": steps / up if up > 0 else math.nan}
 
 
@@ -219,13 +223,14 @@ def run_train_bench(args: argparse.Namespace) -> dict[str, Any]:
                   file=sys.stderr, flush=True)
             runs.append(r)
         res["recipes"][recipe] = {"summary": _summary(runs), "runs": runs}
-    res["targets"] = {}
-    if "fast" in res["recipes"] and args.mode == "centralized":
-        s = res["recipes"]["fast"]["summary"]
-        for k, (desc, thr, higher) in TRAIN_TARGETS.items():
-            v = s[k]["iqm"]
-            res["targets"][k] = {"description": desc, "threshold": thr, "value": v,
-                                 "met": bool(v >= thr if higher else v <= thr)}
+        if args.mode == "centralized" and recipe != "legacy":
+            s = res["recipes"][recipe]["summary"]
+            res["recipes"][recipe]["targets"] = {
+                k: {"description": desc, "threshold": thr, "value": s[k]["iqm"],
+                    "met": bool(s[k]["iqm"] >= thr if higher else s[k]["iqm"] <= thr)}
+                for k, (desc, thr, higher) in TRAIN_TARGETS.items()}
+    # the default recipe's targets (the other recipes' are under "recipes")
+    res["targets"] = res["recipes"].get("fast", {}).get("targets", {})
     res["total_wall_s"] = time.time() - t0
     if args.curves:
         plot_curves(res, Path(args.curves))
@@ -256,7 +261,7 @@ def plot_curves(res: dict[str, Any], png: Path) -> None:
 
     png.parent.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), sharey=True)
-    colours = {"fast": "tab:blue", "legacy": "tab:orange"}
+    colours = {"fast": "tab:blue", "legacy": "tab:orange", "fast-overlap": "tab:green"}
     targets = []
     for recipe, d in res["recipes"].items():
         for i, r in enumerate(d["runs"]):
@@ -309,9 +314,10 @@ def format_train_table(res: dict[str, Any]) -> str:
                         ("update_steps_per_s", "")):
             lines.append(f"    {k:20s} {_fmt(s[k]['iqm'], unit)} [{_fmt(s[k]['min'], unit)}, "
                          f"{_fmt(s[k]['max'], unit)}]")
-    for t in res.get("targets", {}).values():
-        lines.append(f"  target {t['description']}: {_fmt(t['value'])} vs {t['threshold']:g} "
-                     f"{'met' if t['met'] else 'NOT met'}")
+    for recipe, d in res["recipes"].items():
+        for t in d.get("targets", {}).values():
+            lines.append(f"  target ({recipe}) {t['description']}: {_fmt(t['value'])} vs "
+                         f"{t['threshold']:g} {'met' if t['met'] else 'NOT met'}")
     lines.append(f"  total wall clock {res['total_wall_s']:.0f} s")
     return "\n".join(lines)
 

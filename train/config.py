@@ -8,7 +8,8 @@ Recipes (:data:`RECIPES`; ``--recipe``, the default ``fast``): ``fast`` is the m
 PPO recipe of Brax / Isaac Gym / rl_games (Rudin et al. 2022, "Learning to Walk in Minutes Using
 Massively Parallel Deep RL"; Makoviychuk et al. 2021): hundreds of simulated environments on the
 batched core, short rollouts, a few large minibatches and few epochs, so that each PPO update sees
-a large, fresh batch and the learner's per-sample cost is small. ``legacy`` is the recipe used
+a large, fresh batch and the learner's per-sample cost is small. ``fast-overlap`` is ``fast`` with
+the next rollout collected in a second process during each update (``overlap``). ``legacy`` is the recipe used
 before (MAPPO-style, Yu et al. 2022: 16 environments x 256 steps, 8 minibatches, 10 epochs), kept
 for comparison (``coop-push bench --train`` and the recipe learning curves).
 
@@ -145,6 +146,10 @@ class TrainConfig:
     (docs/performance.md, "Training throughput"), and a training cannot then stall on a starved
     second thread when more processes than cores are busy"""
 
+    overlap: bool = False
+    """collect the next rollout in a second process while the networks update (one update of
+    policy lag, values from the current critic; train/overlap.py); uses a second core"""
+
     def __post_init__(self) -> None:
         if isinstance(self.net_arch, tuple):
             self.net_arch = list(self.net_arch)
@@ -158,7 +163,7 @@ class TrainConfig:
                 raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
         if self.action == "wrench" and self.mode != "centralized":
             raise ValueError(f"action='wrench' needs mode='centralized', got mode={self.mode!r}")
-        for name in ("residual", "stagger", "norm_obs", "norm_reward"):
+        for name in ("residual", "stagger", "norm_obs", "norm_reward", "overlap"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if not _is_int(self.seed) or not 0 <= self.seed < TRAIN_SEED_LIMIT:
@@ -238,6 +243,7 @@ _DROPPED = ("residual_log_std_init",)
 #: recipe name -> the fields it sets (the rest keep the TrainConfig defaults); "fast" = the defaults
 RECIPES: dict[str, dict[str, Any]] = {
     "fast": {},
+    "fast-overlap": {"overlap": True},
     "legacy": {"timesteps": 500_000, "n_envs": 16, "n_steps": 256, "n_minibatches": 8,
                "n_epochs": 10, "learning_rate": 3e-4, "net_arch": [128, 128], "stagger": False,
                "eval_freq": 50_000, "checkpoint_freq": 100_000},
@@ -291,7 +297,8 @@ def add_train_arguments(parser: argparse.ArgumentParser, exclude: tuple[str, ...
     if "recipe" not in exclude:
         g.add_argument("--recipe", choices=tuple(RECIPES), default=S,
                        help="base recipe the other flags change: fast (massively parallel, the "
-                            "default) or legacy (16 envs x 256 steps, 10 epochs)")
+                            "default), fast-overlap (fast with --overlap) or legacy (16 envs x "
+                            "256 steps, 10 epochs)")
     choices = {"mode": MODES, "action": ACTIONS, "activation": ACTIVATIONS}
     default = TrainConfig()
     for f in dataclasses.fields(TrainConfig):

@@ -27,7 +27,8 @@ the legacy recipe had nearly reached it; 64-wide networks trailed the legacy cur
 The default
 halves the passes and doubles the minibatch of the legacy recipe and raises the learning rate to
 compensate; ``coop-push bench --train --recipes fast legacy --curves PNG`` shows both recipes'
-learning curves against environment steps and wall clock.
+learning curves against environment steps and wall clock. ``--overlap`` (``--recipe fast-overlap``)
+collects the next rollout in a second process during each update (:mod:`train.overlap`).
 
 SB3 overhead removed (profiled with cProfile; see ``coop-push bench --train``):
 ``LeanPPO`` collects rollouts like SB3's ``OnPolicyAlgorithm.collect_rollouts`` but
@@ -192,6 +193,21 @@ def _load_normalization(venv, path: Path) -> None:
         venv.ret_rms.count = float(z["ret_count"])
 
 
+def build_training_venv(env_cfg: EnvConfig, tc: TrainConfig, seed: int):
+    """The training VecEnv stack, ``(venv0, venv)``: the method's VecEnv on one batched core
+    (:func:`train.wrench.vec_env_class`), wrapped in ``VecMonitor`` and ``VecNormalize``."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from .wrench import vec_env_class
+
+    VecCls = vec_env_class(tc)  # finger actions, or the wrench of train/wrench.py
+    venv0 = VecCls(tc.n_envs, config=env_cfg, mode=tc.mode, residual=tc.residual,
+                   residual_scale=tc.residual_scale, seed=seed, stagger=tc.stagger)
+    venv = VecNormalize(VecMonitor(venv0), norm_obs=tc.norm_obs, norm_reward=tc.norm_reward,
+                        gamma=tc.gamma, clip_obs=tc.clip_obs)
+    return venv0, venv
+
+
 _CLASSES: dict[str, type] = {}
 
 
@@ -213,6 +229,11 @@ def _lean_ppo_class() -> type:
             super()._setup_model()
             #: seconds spent collecting rollouts (callbacks included) and updating the networks
             self.phase_s = {"rollout": 0.0, "update": 0.0}
+            #: with ``overlap``: the :class:`train.overlap.RolloutWorker` that collects rollouts
+            self.rollout_worker = None
+
+        def _excluded_save_params(self) -> list[str]:
+            return [*super()._excluded_save_params(), "rollout_worker"]
 
         @contextlib.contextmanager
         def _timed(self, phase: str) -> Iterator[None]:
@@ -227,6 +248,8 @@ def _lean_ppo_class() -> type:
                 return self._collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
 
         def _collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+            if self.rollout_worker is not None:
+                return self._receive_rollout(env, callback, rollout_buffer, n_rollout_steps)
             assert self._last_obs is not None, "No previous observation was provided"
             self.policy.set_training_mode(False)
             n_steps = 0
@@ -264,6 +287,60 @@ def _lean_ppo_class() -> type:
             callback.on_rollout_end()
             return True
 
+        def _receive_rollout(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+            """``overlap``: take the rollout the worker collected (with the weights before the
+            last update), run the per-step callbacks, start the next rollout with the current
+            weights, then fill the buffer with values from the current critic."""
+            from .overlap import set_normalization_state
+
+            w = self.rollout_worker
+            if not w.pending:
+                w.request(self.policy, n_rollout_steps)
+            d = w.receive()
+            set_normalization_state(env, d["stats"])  # for evaluations and checkpoints
+            rollout_buffer.reset()
+            callback.on_rollout_start()
+            by_step: dict[int, list[tuple[int, dict[str, Any]]]] = {}
+            for t, i, info in d["ep_infos"]:
+                by_step.setdefault(t, []).append((i, info))
+            for n_steps in range(n_rollout_steps):
+                self.num_timesteps += env.num_envs
+                dones = d["dones"][n_steps]
+                infos: list[dict[str, Any]] = [{} for _ in range(env.num_envs)]
+                for i, info in by_step.get(n_steps, ()):
+                    infos[i] = info
+                callback.update_locals({"dones": dones, "infos": infos, "n_steps": n_steps})
+                if not callback.on_step():
+                    return False
+                if dones.any():
+                    ids = np.flatnonzero(dones)
+                    self._update_info_buffer([infos[i] for i in ids], dones[ids])
+            # the next rollout runs on the other core during this update (if it will be used)
+            if self.num_timesteps + env.num_envs * n_rollout_steps <= self._total_timesteps:
+                w.request(self.policy, n_rollout_steps)
+            obs, T = d["obs"], n_rollout_steps
+            with th.no_grad():
+                values = self.policy.predict_values(obs_as_tensor(obs.reshape(T * env.num_envs, -1),
+                                                                  self.device)).cpu().numpy()
+                last_values = self.policy.predict_values(obs_as_tensor(d["last_obs"], self.device))
+                rewards = d["rewards"].copy()
+                if len(d["trunc_t"]):
+                    v = self.policy.predict_values(obs_as_tensor(d["trunc_obs"], self.device))
+                    rewards[d["trunc_t"], d["trunc_i"]] += (
+                        self.gamma * v.cpu().numpy().reshape(-1).astype(rewards.dtype))
+            rb = rollout_buffer
+            rb.observations[:] = obs.reshape(rb.observations.shape)
+            rb.actions[:] = d["actions"].reshape(rb.actions.shape)
+            rb.rewards[:], rb.episode_starts[:] = rewards, d["episode_starts"]
+            rb.values[:] = values.reshape(T, env.num_envs)
+            rb.log_probs[:] = d["log_probs"]
+            rb.pos, rb.full = rb.buffer_size, True
+            self._last_obs, self._last_episode_starts = d["last_obs"], d["dones"][-1]
+            rb.compute_returns_and_advantage(last_values=last_values, dones=d["dones"][-1])
+            callback.update_locals(locals())
+            callback.on_rollout_end()
+            return True
+
         def train(self) -> None:
             with self._timed("update"):
                 super().train()
@@ -291,11 +368,10 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
            stop_when: Callable[[dict[str, Any]], bool] | None) -> dict[str, Any]:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from .evaluate import aggregate, evaluate_policy_on_seeds
     from .policies import ACTIVATIONS, CTDEPolicy
-    from .wrench import make_trained_policy, vec_env_class
+    from .wrench import make_trained_policy
 
     out = Path(out)
     mode = tc.mode
@@ -316,12 +392,8 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
     run_seed = seed if not resume else int(
         np.random.SeedSequence([seed, done_env_steps]).generate_state(1)[0]) % TRAIN_SEED_LIMIT
     set_random_seed(run_seed)
-    VecCls = vec_env_class(tc)  # finger actions, or the wrench of train/wrench.py
-    venv0 = VecCls(tc.n_envs, config=env_cfg, mode=mode, residual=tc.residual,
-                   residual_scale=tc.residual_scale, seed=run_seed, stagger=tc.stagger)
+    venv0, venv = build_training_venv(env_cfg, tc, run_seed)
     spe = venv0.slots_per_env
-    venv = VecNormalize(VecMonitor(venv0), norm_obs=tc.norm_obs, norm_reward=tc.norm_reward,
-                        gamma=tc.gamma, clip_obs=tc.clip_obs)
     # SB3's Adam (eps 1e-5), fused: one kernel for all parameters instead of a loop over tensors
     policy_kwargs = dict(net_arch=dict(pi=list(tc.net_arch), vf=list(tc.net_arch)),
                          activation_fn=ACTIVATIONS[tc.activation], log_std_init=tc.log_std,
@@ -352,6 +424,12 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
             print(f"{out}: already at {meta['timesteps_done']} of {tc.timesteps} steps")
         return meta
 
+    if tc.overlap:
+        from .overlap import RolloutWorker, normalization_state
+
+        # started before the clock, like the env above; its own env has the same seed
+        model.rollout_worker = RolloutWorker(env_cfg, tc, run_seed,
+                                             init_stats=normalization_state(venv) if resume else None)
     eval_log = out / "eval_log.csv"
     val_seeds = validation_seeds(seed, tc.eval_episodes)
     t_start = time.time()
@@ -414,16 +492,24 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
                   f"task={env_cfg.task} preset={env_cfg.preset} seed={seed} n_envs={tc.n_envs} "
                   f"n_steps={tc.n_steps} steps {model.num_timesteps // spe}->{tc.timesteps} -> {out}",
                   flush=True)
-        model.learn(remaining, callback=CallbackList(cbs), tb_log_name="PPO",
-                    reset_num_timesteps=not resume, progress_bar=progress_bar)
+        try:
+            model.learn(remaining, callback=CallbackList(cbs), tb_log_name="PPO",
+                        reset_num_timesteps=not resume, progress_bar=progress_bar)
+            # read before the worker stops: its start and stop are set-up, like the env's
+            meta["wall_clock_s"], meta["train_wall_s"] = clocks()
+        finally:
+            if model.rollout_worker is not None:
+                model.rollout_worker.close()
         meta["interrupted"] = bool(stop.requested)
         meta["signal"] = stop.signal
         meta["stopped_early"] = bool(control.done)
-        meta["wall_clock_s"], meta["train_wall_s"] = clocks()
         phases = model.phase_s
         # where the training time went: rollouts (simulator + policy inference) and updates
         meta["rollout_wall_s"] = float(meta.get("rollout_wall_s", 0.0)) + phases["rollout"] - eval_time[0]
         meta["update_wall_s"] = float(meta.get("update_wall_s", 0.0)) + phases["update"]
+        if model.rollout_worker is not None:  # overlap: the learner's rollout time is its wait
+            meta["worker_rollout_s"] = (float(meta.get("worker_rollout_s", 0.0))
+                                        + model.rollout_worker.collect_s)
         save_checkpoint(out, model, venv, meta, spe)
     if verbose:
         state = "interrupted" if meta["interrupted"] else "done"
