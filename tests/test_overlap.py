@@ -19,7 +19,8 @@ CFG = make_config(task="circle", preset="pressure", max_cycles=60)
 
 
 def tiny(mode="centralized", **kw):
-    return TrainConfig(**{**dict(mode=mode, seed=3, timesteps=5 * 8 * 16, n_envs=8, n_steps=16,
+    # 4.5 rollouts: learn() collects 5, the last one prefetched like the others
+    return TrainConfig(**{**dict(mode=mode, seed=3, timesteps=5 * 8 * 16 - 64, n_envs=8, n_steps=16,
                                  n_minibatches=2, n_epochs=3, eval_freq=0, checkpoint_freq=10_000,
                                  net_arch=[16, 16], overlap=True), **kw})
 
@@ -85,7 +86,7 @@ def test_overlap_run_is_deterministic_and_complete(two_runs):
         for key in a["weights"]:
             assert th.equal(a["weights"][key], b["weights"][key]), key
     meta = json.loads((root / "run0" / "config.json").read_text())
-    assert meta["timesteps_done"] == tiny().timesteps and meta["training"]["overlap"] is True
+    assert meta["timesteps_done"] == 5 * 8 * 16 and meta["training"]["overlap"] is True
     assert meta["worker_rollout_s"] > 0
     assert not mp.active_children()  # the worker stopped with the training
 

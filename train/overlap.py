@@ -33,6 +33,8 @@ __all__ = ["RolloutWorker", "normalization_state", "set_normalization_state"]
 
 #: seconds to wait for the worker to start (imports, numba kernels from the cache)
 START_TIMEOUT_S = 300.0
+#: seconds to wait for one rollout (about 0.1 s at the default recipe) before giving up
+ROLLOUT_TIMEOUT_S = 600.0
 
 
 def normalization_state(vn) -> dict[str, Any]:
@@ -94,7 +96,7 @@ class RolloutWorker:
     def receive(self) -> dict[str, Any]:
         if not self.pending:
             raise RuntimeError("no rollout pending")
-        data = self._expect("rollout")
+        data = self._expect("rollout", ROLLOUT_TIMEOUT_S)
         self.pending = False
         self.collect_s += data["seconds"]
         return data

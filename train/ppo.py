@@ -315,8 +315,8 @@ def _lean_ppo_class() -> type:
                 if dones.any():
                     ids = np.flatnonzero(dones)
                     self._update_info_buffer([infos[i] for i in ids], dones[ids])
-            # the next rollout runs on the other core during this update (if it will be used)
-            if self.num_timesteps + env.num_envs * n_rollout_steps <= self._total_timesteps:
+            # the next rollout runs on the other core during this update (if learn() goes on)
+            if self.num_timesteps < self._total_timesteps:
                 w.request(self.policy, n_rollout_steps)
             obs, T = d["obs"], n_rollout_steps
             with th.no_grad():
