@@ -29,24 +29,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RolloutWorker", "normalization_state", "set_normalization_state"]
+__all__ = ["RolloutWorker"]
 
 #: seconds to wait for the worker to start (imports, numba kernels from the cache)
 START_TIMEOUT_S = 300.0
 #: seconds to wait for one rollout (about 0.1 s at the default recipe) before giving up
 ROLLOUT_TIMEOUT_S = 600.0
-
-
-def normalization_state(vn) -> dict[str, Any]:
-    """The running statistics of a ``VecNormalize`` (observations and returns) as arrays."""
-    return {"obs": (vn.obs_rms.mean.copy(), vn.obs_rms.var.copy(), float(vn.obs_rms.count)),
-            "ret": (vn.ret_rms.mean.copy(), vn.ret_rms.var.copy(), float(vn.ret_rms.count))}
-
-
-def set_normalization_state(vn, state: dict[str, Any]) -> None:
-    """Load :func:`normalization_state`'s output into a ``VecNormalize``."""
-    for rms, (mean, var, count) in ((vn.obs_rms, state["obs"]), (vn.ret_rms, state["ret"])):
-        rms.mean, rms.var, rms.count = mean.copy(), var.copy(), count
 
 
 class RolloutWorker:
@@ -79,7 +67,14 @@ class RolloutWorker:
             if timeout is not None and time.monotonic() - t0 > timeout:
                 self.close()
                 raise RuntimeError(f"rollout worker sent no {kind!r} within {timeout:.0f} s")
-        got, payload = self._conn.recv()
+        try:
+            got, payload = self._conn.recv()
+        except EOFError:
+            self.proc.join(5.0)
+            raise RuntimeError(f"rollout worker exited (code {self.proc.exitcode}) before sending "
+                               f"{kind!r}; a spawned worker re-imports the main module, so the "
+                               f"training must run from a file or an installed command, not "
+                               f"from stdin") from None
         if got == "error":
             self.close()
             raise RuntimeError(f"rollout worker failed:\n{payload}")
@@ -126,7 +121,7 @@ def _worker_main(conn, spec: dict[str, Any]) -> None:
 
         from .config import TrainConfig
         from .policies import build_sb3_policy
-        from .ppo import build_training_venv
+        from .ppo import build_training_venv, set_normalization_state
 
         tc = TrainConfig.from_dict(spec["training"])
         th.set_num_threads(tc.torch_threads)
@@ -162,6 +157,8 @@ def _collect(policy, venv, state: dict[str, Any], n_steps: int) -> dict[str, Any
     """One rollout as SB3's ``collect_rollouts`` steps it (sampled actions stored unclipped, the
     env stepped with the clipped ones), without the values: the learner computes those."""
     import torch as th
+
+    from .ppo import normalization_state
 
     t0 = time.perf_counter()
     M = venv.num_envs

@@ -185,12 +185,22 @@ def save_checkpoint(out: Path, model, venv, meta: dict[str, Any], slots_per_env:
            top_level=("model.zip", "vecnormalize.pkl", "normalization.npz"))
 
 
+def normalization_state(vn) -> dict[str, Any]:
+    """The running statistics of a ``VecNormalize`` (observations and returns) as arrays."""
+    return {"obs": (vn.obs_rms.mean.copy(), vn.obs_rms.var.copy(), float(vn.obs_rms.count)),
+            "ret": (vn.ret_rms.mean.copy(), vn.ret_rms.var.copy(), float(vn.ret_rms.count))}
+
+
+def set_normalization_state(vn, state: dict[str, Any]) -> None:
+    """Load :func:`normalization_state`'s output into a ``VecNormalize``."""
+    for rms, (mean, var, count) in ((vn.obs_rms, state["obs"]), (vn.ret_rms, state["ret"])):
+        rms.mean, rms.var, rms.count = mean.copy(), var.copy(), count
+
+
 def _load_normalization(venv, path: Path) -> None:
     with np.load(path, allow_pickle=False) as z:
-        venv.obs_rms.mean, venv.obs_rms.var = z["obs_mean"].copy(), z["obs_var"].copy()
-        venv.obs_rms.count = float(z["obs_count"])
-        venv.ret_rms.mean, venv.ret_rms.var = z["ret_mean"].copy(), z["ret_var"].copy()
-        venv.ret_rms.count = float(z["ret_count"])
+        set_normalization_state(venv, {
+            k: (z[f"{k}_mean"], z[f"{k}_var"], float(z[f"{k}_count"])) for k in ("obs", "ret")})
 
 
 def build_training_venv(env_cfg: EnvConfig, tc: TrainConfig, seed: int):
@@ -273,9 +283,7 @@ def _lean_ppo_class() -> type:
                              and infos[i].get("terminal_observation") is not None]
                     if trunc:
                         term_obs = np.stack([infos[i]["terminal_observation"] for i in trunc])
-                        with th.no_grad():
-                            v = self.policy.predict_values(obs_as_tensor(term_obs, self.device))
-                        rewards[trunc] += self.gamma * v.cpu().numpy().reshape(-1).astype(rewards.dtype)
+                        rewards[trunc] += self._bootstrap(term_obs).astype(rewards.dtype)
                 rollout_buffer.add(self._last_obs, actions, rewards, self._last_episode_starts,
                                    values, log_probs)
                 self._last_obs = new_obs
@@ -287,12 +295,16 @@ def _lean_ppo_class() -> type:
             callback.on_rollout_end()
             return True
 
+        def _bootstrap(self, terminal_obs: np.ndarray) -> np.ndarray:
+            """``gamma * V(terminal observation)`` of time-limit truncated slots, one batched call."""
+            with th.no_grad():
+                v = self.policy.predict_values(obs_as_tensor(terminal_obs, self.device))
+            return self.gamma * v.cpu().numpy().reshape(-1)
+
         def _receive_rollout(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
             """``overlap``: take the rollout the worker collected (with the weights before the
             last update), run the per-step callbacks, start the next rollout with the current
             weights, then fill the buffer with values from the current critic."""
-            from .overlap import set_normalization_state
-
             w = self.rollout_worker
             if not w.pending:
                 w.request(self.policy, n_rollout_steps)
@@ -324,10 +336,8 @@ def _lean_ppo_class() -> type:
                                                                   self.device)).cpu().numpy()
                 last_values = self.policy.predict_values(obs_as_tensor(d["last_obs"], self.device))
                 rewards = d["rewards"].copy()
-                if len(d["trunc_t"]):
-                    v = self.policy.predict_values(obs_as_tensor(d["trunc_obs"], self.device))
-                    rewards[d["trunc_t"], d["trunc_i"]] += (
-                        self.gamma * v.cpu().numpy().reshape(-1).astype(rewards.dtype))
+            if len(d["trunc_t"]):
+                rewards[d["trunc_t"], d["trunc_i"]] += self._bootstrap(d["trunc_obs"]).astype(rewards.dtype)
             rb = rollout_buffer
             rb.observations[:] = obs.reshape(rb.observations.shape)
             rb.actions[:] = d["actions"].reshape(rb.actions.shape)
@@ -425,7 +435,7 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
         return meta
 
     if tc.overlap:
-        from .overlap import RolloutWorker, normalization_state
+        from .overlap import RolloutWorker
 
         # started before the clock, like the env above; its own env has the same seed
         model.rollout_worker = RolloutWorker(env_cfg, tc, run_seed,
