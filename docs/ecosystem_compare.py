@@ -64,7 +64,7 @@ class BenchMARLPolicy:
 
 def _evaluate(policy: Any, task: str, episodes: int, seed: int) -> dict[str, Any]:
     from coop_env import make_config
-    from train.evaluate import aggregate, evaluate_policy_on_seeds, evaluation_seeds
+    from train.evaluation.protocol import aggregate, evaluate_policy_on_seeds, evaluation_seeds
 
     res = evaluate_policy_on_seeds(policy, make_config(task=task), evaluation_seeds(seed, episodes), traces=False)
     return aggregate(res["episodes"])

@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from train.config import METHODS as ALL_METHODS
+from train.config.settings import METHODS as ALL_METHODS
 
 METHODS = {m: list(ALL_METHODS[m]) for m in ("centralized", "shared", "ctde", "centralized-residual")}
 

@@ -29,9 +29,9 @@ def main() -> None:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from coop_env import make_config
-    from train.config import TrainConfig
-    from train.ppo import _lean_ppo_class
-    from train.sb3_vec import CoopPushVecEnv
+    from train.config.settings import TrainConfig
+    from train.learners.sb3.training import _lean_ppo_class
+    from train.learners.sb3.vec_env import CoopPushVecEnv
 
     th.set_num_threads(a.threads)
     tc = TrainConfig(mode="centralized")

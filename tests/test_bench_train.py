@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-import train.bench_train as bt
+import train.bench.training as bt
 from train.cli import main
 
 

@@ -18,7 +18,7 @@ from baselines.coordination import (
     torque_length,
     wrench_error,
 )
-from train.bench_coordination import benchmark
+from train.bench.coordination import benchmark
 
 HIGHS_OPTS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 BODY = coop_env.paper_triangle()

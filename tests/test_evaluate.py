@@ -7,14 +7,14 @@ import pytest
 
 from coop_env import CoopPushCore, make_config
 from train.cli import main
-from train.evaluate import (
+from train.evaluation.protocol import (
     aggregate,
     evaluate_policy_on_seeds,
     evaluation_seeds,
     iqm,
 )
-from train.ppo import TRAIN_SEED_LIMIT, validation_seeds
-from train.report import probability_of_improvement, stratified_bootstrap
+from train.learners.sb3.training import TRAIN_SEED_LIMIT, validation_seeds
+from train.reports.compare import probability_of_improvement, stratified_bootstrap
 
 CFG = make_config(max_cycles=40)
 

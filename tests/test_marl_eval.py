@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from train.evaluate import METRICS
-from train.report import MARL_EVAL_METRICS, marl_eval_layout, marl_eval_runs
+from train.evaluation.protocol import METRICS
+from train.reports.compare import MARL_EVAL_METRICS, marl_eval_layout, marl_eval_runs
 
 
 def _eps(n, v):
@@ -78,7 +78,7 @@ def test_layout_loads_with_marl_eval():
 
 
 def test_method_name_tells_the_learner_action_and_force_weight():
-    from train.report import method_name
+    from train.reports.compare import method_name
 
     meta = {"env_config": {}, "training": {"mode": "shared"}}
     assert method_name(meta) == "ppo-shared"

@@ -7,14 +7,14 @@ import pytest
 
 from coop_env import CoopPushCore, make_config
 from train.cli import main
-from train.evaluate import (
+from train.evaluation.protocol import (
     evaluate_policy_on_seeds,
     evaluation_seeds,
     generalisation_gap,
     ood_options,
     split_options,
 )
-from train.report import compare
+from train.reports.compare import compare
 
 SEEDS = evaluation_seeds(0, 6)
 

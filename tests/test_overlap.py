@@ -11,9 +11,9 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from coop_env import make_config
-from train.config import TrainConfig
-from train.policies import build_sb3_policy
-from train.ppo import train
+from train.config.settings import TrainConfig
+from train.learners.sb3.networks import build_sb3_policy
+from train.learners.sb3.training import train
 
 CFG = make_config(task="circle", preset="pressure", max_cycles=60)
 

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from train.cli import main
-from train.pareto import dominance, jobs, pareto, run_dir
+from train.experiments.pareto import dominance, jobs, pareto, run_dir
 
 
 def _agg(err, force):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from coop_env import CoopPushCore, make_config
-from train.sb3_vec import CoopPushVecEnv, check_vecenv
+from train.learners.sb3.vec_env import CoopPushVecEnv, check_vecenv
 
 
 class ZeroPolicy:

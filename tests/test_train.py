@@ -10,9 +10,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from coop_env import CoopPushCore, make_config
 from train.cli import main
-from train.config import TrainConfig
-from train.policies import config_diff, load_policy
-from train.ppo import train
+from train.config.settings import TrainConfig
+from train.learners.sb3.networks import config_diff, load_policy
+from train.learners.sb3.training import train
 
 CFG = dict(task="circle", preset="pressure", max_cycles=60)
 
@@ -81,7 +81,7 @@ def test_safe_loading_matches_sb3_loading(runs, name):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.sb3_vec import CoopPushVecEnv
+    from train.learners.sb3.vec_env import CoopPushVecEnv
 
     d = runs[name]
     cfg = make_config(**CFG)
@@ -165,7 +165,7 @@ def test_train_rejects_bad_config(tmp_path):
 def test_ctde_actor_reads_only_own_observation(runs):
     import torch as th
 
-    from train.policies import CTDEPolicy
+    from train.learners.sb3.networks import CTDEPolicy
 
     pol = load_policy(runs["ctde"], make_config(**CFG))
     net = pol.net
@@ -186,8 +186,8 @@ def test_lean_rollouts_equal_sb3_rollouts():
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from train.ppo import _lean_ppo_class
-    from train.sb3_vec import CoopPushVecEnv
+    from train.learners.sb3.training import _lean_ppo_class
+    from train.learners.sb3.vec_env import CoopPushVecEnv
 
     cfg = make_config(**{**CFG, "max_cycles": 10, "termination": None})
     buffers = []

@@ -18,7 +18,7 @@ from coop_env.config import (
     make_config,
 )
 from train.cli import build_parser
-from train.config import (
+from train.config.settings import (
     RECIPES,
     TrainConfig,
     add_train_arguments,

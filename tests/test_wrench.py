@@ -7,8 +7,8 @@ from baselines.coordination import minimax_distribution
 from baselines.policy import make_policy
 from coop_env import make_config
 from train.cli import main
-from train.policies import load_policy
-from train.wrench import WrenchMap, WrenchTrainedPolicy, WrenchVecEnv, action_of, wrench_scale
+from train.learners.sb3.networks import load_policy
+from train.learners.sb3.wrench import WrenchMap, WrenchTrainedPolicy, WrenchVecEnv, action_of, wrench_scale
 
 CFG = make_config(max_cycles=40)
 

@@ -11,17 +11,17 @@ import sys
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("train.demo", "the main job: baseline, ablations and brief PPO, evaluated and reported"),
-    "check": ("train.cmd_env", "run the PettingZoo and Gymnasium API checkers on a configuration"),
-    "render": ("train.cmd_render", "write a short video (gif/mp4) of a random or zero policy"),
-    "bench": ("train.bench", "throughput benchmarks (env, batched core, coordination, peers)"),
+    "demo": ("train.experiments.demo", "the main job: baseline, ablations and brief PPO, evaluated and reported"),
+    "check": ("train.commands.check", "run the PettingZoo and Gymnasium API checkers on a configuration"),
+    "render": ("train.commands.render", "write a short video (gif/mp4) of a random or zero policy"),
+    "bench": ("train.bench.ours", "throughput benchmarks (env, batched core, coordination, peers)"),
     "reproduce": ("baselines.reproduce", "the paper's Section IV reproduction (figures, summary)"),
-    "evaluate": ("train.evaluate", "evaluate a policy on the fixed evaluation seeds"),
-    "train": ("train.ppo", "train PPO (shared, centralized, ctde; --residual)"),
-    "compare": ("train.report", "compare run directories against the baseline (table, plots)"),
-    "pareto": ("train.pareto", "sweep the force weight: tracking vs force of the learned methods"),
-    "rllib": ("train.rllib", "train RLlib PPO (shared, independent) locally or on a Ray cluster"),
-    "sweep": ("train.sweep", "a grid of trainings as Ray Tune trials, then the comparison report"),
+    "evaluate": ("train.evaluation.protocol", "evaluate a policy on the fixed evaluation seeds"),
+    "train": ("train.learners.sb3.training", "train PPO (shared, centralized, ctde; --residual)"),
+    "compare": ("train.reports.compare", "compare run directories against the baseline (table, plots)"),
+    "pareto": ("train.experiments.pareto", "sweep the force weight: tracking vs force of the learned methods"),
+    "rllib": ("train.learners.rllib.training", "train RLlib PPO (shared, independent) locally or on a Ray cluster"),
+    "sweep": ("train.experiments.sweep", "a grid of trainings as Ray Tune trials, then the comparison report"),
 }
 
 

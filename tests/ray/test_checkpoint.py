@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from conftest import ROOT, TINY_SB3, cli, popen, stop
 
-from train.checkpoint import commit, is_run_dir, latest
+from train.runs.checkpoint import commit, is_run_dir, latest
 
 WRITER = r"""
 import sys, time
 from pathlib import Path
-from train.checkpoint import commit
+from train.runs.checkpoint import commit
 run = Path(sys.argv[1])
 step = int(sys.argv[2])
 def write(d):
@@ -88,7 +88,7 @@ def test_commit_failure_keeps_previous_checkpoint(tmp_path):
 def test_sb3_run_killed_at_random_moments_loads_whole_checkpoint(tmp_path):
     """Kill ``coop-push train`` at random moments: model, statistics and config.json of the last
     checkpoint belong to the same step; the run loads without unpickling and resumes."""
-    from train.policies import load_policy
+    from train.learners.sb3.networks import load_policy
 
     run = tmp_path / "sb3"
     rng = random.Random(1)
@@ -135,7 +135,7 @@ def test_install_restores_a_copied_checkpoint(tmp_path):
     commit(src, lambda d: (d / "model.zip").write_text("w7"), meta, 7, top_level=("model.zip",))
     copy = tmp_path / "tune-copy"
     shutil.copytree(latest(src)[1], copy)
-    from train.checkpoint import install
+    from train.runs.checkpoint import install
 
     install(copy, tmp_path / "b", top_level=("model.zip",))
     m, d = latest(tmp_path / "b")

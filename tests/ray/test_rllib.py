@@ -14,10 +14,10 @@ pytest.importorskip("ray.rllib")
 from conftest import TINY_RLLIB, cli, popen, stop  # noqa: E402
 
 from coop_env import make_config  # noqa: E402
-from train.checkpoint import latest  # noqa: E402
 from train.cli import main  # noqa: E402
-from train.evaluate import METRICS, evaluate_policy_on_seeds, evaluation_seeds  # noqa: E402
-from train.rllib import _make_env, env_seed  # noqa: E402
+from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds, evaluation_seeds  # noqa: E402
+from train.learners.rllib.training import _make_env, env_seed  # noqa: E402
+from train.runs.checkpoint import latest  # noqa: E402
 
 ENV = make_config(max_cycles=50).to_dict()
 
@@ -40,7 +40,7 @@ def test_env_runners_get_distinct_reproducible_streams():
         obs, _ = env.reset(seed=123)  # RLlib's seed is ignored: the env seeds itself
         return np.stack([obs[a] for a in env.possible_agents])
 
-    import train.rllib as rl
+    import train.learners.rllib.training as rl
 
     rl._INSTANCES.clear()
     a1, b1 = first_obs(1), first_obs(2)

@@ -10,7 +10,7 @@ pytest.importorskip("ray.tune")
 
 from conftest import TINY_RLLIB, TINY_SB3, cli  # noqa: E402
 
-from train.sweep import METHODS, plan  # noqa: E402
+from train.experiments.sweep import METHODS, plan  # noqa: E402
 
 
 @pytest.mark.parametrize("args, words", [

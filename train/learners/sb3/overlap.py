@@ -118,10 +118,9 @@ def _worker_main(conn, spec: dict[str, Any]) -> None:
         from stable_baselines3.common.utils import set_random_seed
 
         from coop_env import make_config
-
-        from .config import TrainConfig
-        from .policies import build_sb3_policy
-        from .ppo import build_training_venv, set_normalization_state
+        from train.config.settings import TrainConfig
+        from train.learners.sb3.networks import build_sb3_policy
+        from train.learners.sb3.training import build_training_venv, set_normalization_state
 
         tc = TrainConfig.from_dict(spec["training"])
         th.set_num_threads(tc.torch_threads)
@@ -158,7 +157,7 @@ def _collect(policy, venv, state: dict[str, Any], n_steps: int) -> dict[str, Any
     env stepped with the clipped ones), without the values: the learner computes those."""
     import torch as th
 
-    from .ppo import normalization_state
+    from train.learners.sb3.training import normalization_state
 
     t0 = time.perf_counter()
     M = venv.num_envs

@@ -1,7 +1,7 @@
 """Benchmark of the force-coordination solvers (paper eq. 37): decisions per second side by side.
 
 Used by ``coop-push bench`` (:func:`train.bench.bench_coordination`); run alone with
-``python -c "from train.bench_coordination import benchmark; print(benchmark())"``.
+``python -c "from train.bench.coordination import benchmark; print(benchmark())"``.
 """
 
 from __future__ import annotations

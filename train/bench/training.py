@@ -47,8 +47,7 @@ import numpy as np
 
 from coop_env import EnvConfig
 from coop_env.config import add_env_arguments
-
-from .config import RECIPES, TrainConfig, validation_seeds
+from train.config.settings import RECIPES, TrainConfig, validation_seeds
 
 __all__ = ["add_train_bench_arguments", "run_train_bench", "run_train_cmd", "train_bench",
            "format_train_table", "plot_curves", "TRAIN_TARGETS"]
@@ -93,7 +92,7 @@ def add_train_bench_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _planner_rms(cfg: EnvConfig, seeds: list[int]) -> float:
-    from .evaluate import evaluate_policy_on_seeds
+    from train.evaluation.protocol import evaluate_policy_on_seeds
 
     eps = evaluate_policy_on_seeds("baseline", cfg, seeds, traces=False)["episodes"]
     return float(np.mean([e["rms_pos_err"] for e in eps]))
@@ -110,7 +109,7 @@ def train_bench(cfg: EnvConfig, recipe: str, seed: int, mode: str = "centralized
                 max_steps: int = 1_000_000, eval_freq: int = 10_000, eval_episodes: int = 16,
                 stop: bool = True, run_dir: Path | None = None, **overrides: Any) -> dict[str, Any]:
     """One run of ``recipe`` with ``seed``: its figures and its learning curve."""
-    from .ppo import train
+    from train.learners.sb3.training import train
 
     tc = TrainConfig.recipe(recipe, **{**dict(mode=mode, seed=seed, timesteps=max_steps,
                                               eval_freq=eval_freq, eval_episodes=eval_episodes,
@@ -158,7 +157,7 @@ def _phases(meta: dict[str, Any], steps: int) -> dict[str, float]:
 
 
 def _iqm(x: list[float]) -> float:
-    from .evaluate import iqm
+    from train.evaluation.protocol import iqm
 
     return float(iqm(np.asarray(x, float))) if x else math.nan
 
@@ -196,8 +195,7 @@ def _field_values(items: list[str]) -> dict[str, Any]:
 def run_train_bench(args: argparse.Namespace) -> dict[str, Any]:
     """The ``--train`` benchmark of ``coop-push bench`` as one JSON-able dict."""
     from coop_env.config import env_config_from_args
-
-    from .bench import machine_info
+    from train.bench.ours import machine_info
 
     quick = bool(getattr(args, "quick", False))
     seeds = args.seeds if args.seeds is not None else ([0] if quick else [0, 1, 2, 3, 4])

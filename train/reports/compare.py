@@ -45,8 +45,7 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig, make_config
-
-from .evaluate import (
+from train.evaluation.protocol import (
     ANALYTIC,
     HIGHER_IS_BETTER,
     METRICS,
@@ -255,8 +254,8 @@ def compare(run_dirs: list[str | Path], out: str | Path, baseline: str = "baseli
     ``id`` results plus an ``ood`` section with the generalisation gap per method)."""
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    from .config import validation_seeds
-    from .policies import load_policy, read_run_config
+    from train.config.settings import validation_seeds
+    from train.learners.sb3.networks import load_policy, read_run_config
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -380,7 +379,7 @@ def compare(run_dirs: list[str | Path], out: str | Path, baseline: str = "baseli
 
 def results_table(results: dict[str, Any]) -> str:
     """Markdown table of IQM [95 % CI] per method (success: mean over runs and episodes)."""
-    from .evaluate import format_table
+    from train.evaluation.protocol import format_table
 
     agg = results["aggregates"]
     table = format_table(agg, markdown=True).splitlines()
@@ -424,7 +423,7 @@ def report_markdown(results: dict[str, Any], plots: dict[str, str], title: str,
                   "definition; lower is better for errors and forces, higher for return; "
                   "0.5 = no difference):", "", pt, ""]
     if "ood" in results:
-        from .evaluate import format_gap_table
+        from train.evaluation.protocol import format_gap_table
 
         o = results["ood"]
         lines += ["## Held-out friction (OOD split)", "",

@@ -37,9 +37,8 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig, make_config
-
-from .config import METHODS
-from .evaluate import METRICS, evaluate_policy_on_seeds, evaluation_seeds
+from train.config.settings import METHODS
+from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds, evaluation_seeds
 
 DEFAULT_METHODS = ("centralized", "shared", "centralized-wrench", "centralized-wrench-residual")
 DEFAULT_WEIGHTS = (0.0, 0.2, 0.5, 1.0, 2.0)
@@ -85,7 +84,7 @@ def _done_steps(d: Path) -> int | None:
     """Environment steps of a finished run in ``d`` (``None``: no run, or interrupted)."""
     if not (d / "config.json").is_file():
         return None
-    from .policies import read_run_config
+    from train.learners.sb3.networks import read_run_config
 
     meta = read_run_config(d)
     return None if meta.get("interrupted") else int(meta.get("timesteps_done", 0))
@@ -189,8 +188,8 @@ def pareto(out: str | Path, presets: Sequence[str] = DEFAULT_PRESETS,
            train_args: Sequence[str] = (), n_boot: int = 2000, verbose: bool = True) -> dict[str, Any]:
     """Train what is missing, evaluate, and write ``pareto.json``, ``pareto.png``, ``pareto.md``
     in ``out``; returns the results. ``env``: keywords of :data:`ENV_FLAGS` for every run."""
-    from .policies import load_policy
-    from .report import aggregate_matrix
+    from train.learners.sb3.networks import load_policy
+    from train.reports.compare import aggregate_matrix
 
     presets, methods, seeds = list(presets), list(methods), list(seeds)
     weights = [float(w) if isinstance(w, (int, float)) and not isinstance(w, bool) else w

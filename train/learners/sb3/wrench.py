@@ -38,10 +38,9 @@ from gymnasium import spaces
 
 from coop_env import CoopPushCore, EnvConfig, make_config
 from coop_env.layout import forces_to_actions
-
-from .config import ACTIONS
-from .policies import TrainedPolicy, slot_observations
-from .sb3_vec import CoopPushVecEnv
+from train.config.settings import ACTIONS
+from train.learners.sb3.networks import TrainedPolicy, slot_observations
+from train.learners.sb3.vec_env import CoopPushVecEnv
 
 #: reference acceleration a_ref (m/s^2) of the wrench scale u_ref = m a_ref (standard gravity)
 WRENCH_ACCEL = 9.81

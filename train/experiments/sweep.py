@@ -39,9 +39,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .config import METHODS as SB3_METHODS
-from .evaluate import SPLITS
-from .rllib import MODES as RLLIB_MODES
+from train.config.settings import METHODS as SB3_METHODS
+from train.evaluation.protocol import SPLITS
+from train.learners.rllib.training import MODES as RLLIB_MODES
 
 RLLIB_PREFIX = "rllib-"
 #: every method name a sweep accepts: the SB3 methods of train.config, then RLlib's modes
@@ -80,14 +80,12 @@ def run_configs(framework: str, argv: list[str]) -> tuple[Any, dict[str, Any]]:
     """``(EnvConfig, training config dict)`` of one run from its command-line flags, exactly as
     ``coop-push train`` (``sb3``) or ``coop-push rllib`` parse them; ``ValueError`` if invalid."""
     if framework == "rllib":
-        from . import rllib
-
+        import train.learners.rllib.training as rllib
         args = _parse(rllib.add_arguments, argv, "coop-push rllib")
         tc = rllib.training_config_from_args(args)
         rllib._validate({**rllib.DEFAULTS, **tc})
         return rllib._env_config(args), tc
-    from . import ppo
-
+    import train.learners.sb3.training as ppo
     args = _parse(ppo.add_arguments, argv, "coop-push train")
     if hasattr(ppo, "env_config_from_args"):
         cfg = ppo.env_config_from_args(args)
@@ -100,7 +98,7 @@ def run_configs(framework: str, argv: list[str]) -> tuple[Any, dict[str, Any]]:
         if hasattr(ppo, "_validate"):
             ppo._validate(tc)
     else:
-        from .config import train_config_from_args
+        from train.config.settings import train_config_from_args
 
         tc = train_config_from_args(args)
     tc = tc.to_dict() if hasattr(tc, "to_dict") else dict(tc)
@@ -150,7 +148,7 @@ def _trial(config: dict[str, Any]) -> None:
     """Tune function trainable: train (or continue) one run in its run directory."""
     from ray import tune
 
-    from .checkpoint import install, is_run_dir, latest
+    from train.runs.checkpoint import install, is_run_dir, latest
 
     spec = config["run"]
     run_dir = Path(spec["run_dir"])
@@ -170,15 +168,13 @@ def _trial(config: dict[str, Any]) -> None:
                     checkpoint=tune.Checkpoint.from_directory(str(ckpt_dir)))
 
     if fw == "rllib":
-        from . import rllib
-
+        import train.learners.rllib.training as rllib
         meta = rllib.train(cfg, tc, run_dir, resume=resume, verbose=0,
                            on_checkpoint=lambda d, m: report(d, m) if m["timesteps_done"] < tc["timesteps"] else None)
     else:
         from stable_baselines3.common.callbacks import BaseCallback
 
-        from . import ppo
-
+        import train.learners.sb3.training as ppo
         class Report(BaseCallback):
             """Reports each checkpoint that train.ppo commits to Tune."""
 
@@ -225,8 +221,8 @@ def sweep(specs: list[dict[str, Any]], out: str | Path, args: dict[str, Any],
     import ray
     from ray import tune
 
-    from .checkpoint import is_run_dir, read_meta
-    from .rllib import connect
+    from train.learners.rllib.training import connect
+    from train.runs.checkpoint import is_run_dir, read_meta
 
     out = Path(out).resolve()
     connect(address, quiet=verbose < 2)  # a bad address fails before anything is written
@@ -276,8 +272,8 @@ def report(specs: list[dict[str, Any]], out: str | Path, analytic: tuple[str, ..
            episodes: int = 32, verbose: bool = True, split: str = "id") -> list[Path]:
     """``coop-push compare`` over each preset's finished runs, into ``OUT/report-PRESET``
     (``split``: that of ``coop-push compare --split``)."""
-    from .checkpoint import is_run_dir
-    from .report import compare
+    from train.reports.compare import compare
+    from train.runs.checkpoint import is_run_dir
 
     out = Path(out)
     written = []
@@ -324,7 +320,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _resume_specs(d: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    from .checkpoint import is_run_dir
+    from train.runs.checkpoint import is_run_dir
 
     f = d / SWEEP_FILE
     if not f.is_file():
@@ -351,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
             out = Path(args.out)
             if (out / SWEEP_FILE).exists():
                 raise ValueError(f"{out} already holds a sweep; use --resume {out} or another --out")
-            from .checkpoint import is_run_dir
+            from train.runs.checkpoint import is_run_dir
 
             if is_run_dir(out):
                 raise ValueError(f"--out {out} is a run directory, not a sweep directory")
@@ -360,7 +356,7 @@ def run(args: argparse.Namespace) -> int:
                   "rllib_args": shlex.split(args.rllib_args), "env_args": shlex.split(args.env_args),
                   "analytic": list(args.analytic), "episodes": int(args.episodes),
                   "split": args.split, "report": not args.no_report}
-            from .evaluate import ANALYTIC
+            from train.evaluation.protocol import ANALYTIC
 
             bad = [a for a in kw["analytic"] if a not in ANALYTIC]
             if bad:
@@ -379,7 +375,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"coop-push sweep: error: {e}", file=sys.stderr)
         return 2
     finally:
-        from .rllib import _shutdown
+        from train.learners.rllib.training import _shutdown
 
         _shutdown()
     failed = [t for t in summary["trials"] if t["status"] != "finished"]

@@ -202,7 +202,7 @@ class TrainedPolicy:
         self.name = name
         self.base_policy = base_policy
         if self.residual and self.base_policy is None:
-            from .sb3_vec import make_baseline_policy
+            from train.learners.sb3.vec_env import make_baseline_policy
 
             self.base_policy = make_baseline_policy(config, self.num_envs, core=core)
 
@@ -240,7 +240,7 @@ class TrainedPolicy:
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     """``config.json`` of a run directory (plain JSON)."""
-    from .checkpoint import read_meta
+    from train.runs.checkpoint import read_meta
 
     return read_meta(run_dir)
 
@@ -256,7 +256,7 @@ def load_policy(run_dir: str | Path, config: EnvConfig | None = None, num_envs: 
     run trained with other ``reward_weights`` (same dynamics and observations; for comparing
     reward designs on the same episodes).
     """
-    from .checkpoint import latest
+    from train.runs.checkpoint import latest
 
     run_dir = Path(run_dir)
     meta, ckpt = latest(run_dir)  # the last complete checkpoint: weights and statistics of one step
@@ -273,14 +273,14 @@ def load_policy(run_dir: str | Path, config: EnvConfig | None = None, num_envs: 
                              f"differing keys {diff} ({detail})")
     tc = meta["training"]
     if tc.get("framework") == "rllib":
-        from .rllib import load_rllib_policy
+        from train.learners.rllib.training import load_rllib_policy
 
         return load_rllib_policy(meta, ckpt, config, num_envs, name=meta.get("name", run_dir.name))
     mode = tc["mode"]
     N = config.n_fingers
     obs_dim, state_dim = 18 + N, 16 + 2 * N
     odim = {"shared": obs_dim, "centralized": N * obs_dim, "ctde": obs_dim + state_dim}[mode]
-    from .wrench import action_dim, make_trained_policy  # finger actions or the learned wrench
+    from train.learners.sb3.wrench import action_dim, make_trained_policy  # finger actions or the learned wrench
 
     adim = action_dim(tc, N)
     obs_space = spaces.Box(-np.inf, np.inf, shape=(odim,), dtype=np.float32)

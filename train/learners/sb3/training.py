@@ -67,9 +67,7 @@ import numpy as np
 
 from coop_env import EnvConfig, make_config
 from coop_env.config import add_env_arguments, env_config_from_args
-
-from .checkpoint import append_csv_row
-from .config import (
+from train.config.settings import (
     MODES,
     TRAIN_SEED_LIMIT,
     VALIDATION_SEED_BASE,
@@ -79,6 +77,7 @@ from .config import (
     train_config_from_args,
     validation_seeds,
 )
+from train.runs.checkpoint import append_csv_row
 
 __all__ = ["add_arguments", "run", "train", "run_dir_name", "MODES", "TRAIN_SEED_LIMIT",
            "VALIDATION_SEED_BASE", "validation_seeds"]
@@ -168,7 +167,7 @@ def save_checkpoint(out: Path, model, venv, meta: dict[str, Any], slots_per_env:
     """Write model.zip, vecnormalize.pkl, normalization.npz and config.json as one whole
     checkpoint (:func:`train.checkpoint.commit`: a kill at any moment leaves the last complete
     one loadable)."""
-    from .checkpoint import commit
+    from train.runs.checkpoint import commit
 
     def write(d: Path) -> None:
         model.save(d / "model.zip")
@@ -208,7 +207,7 @@ def build_training_venv(env_cfg: EnvConfig, tc: TrainConfig, seed: int):
     (:func:`train.wrench.vec_env_class`), wrapped in ``VecMonitor`` and ``VecNormalize``."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from .wrench import vec_env_class
+    from train.learners.sb3.wrench import vec_env_class
 
     VecCls = vec_env_class(tc)  # finger actions, or the wrench of train/wrench.py
     venv0 = VecCls(tc.n_envs, config=env_cfg, mode=tc.mode, residual=tc.residual,
@@ -379,9 +378,9 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.utils import set_random_seed
 
-    from .evaluate import aggregate, evaluate_policy_on_seeds
-    from .policies import ACTIVATIONS, CTDEPolicy
-    from .wrench import make_trained_policy
+    from train.evaluation.protocol import aggregate, evaluate_policy_on_seeds
+    from train.learners.sb3.networks import ACTIVATIONS, CTDEPolicy
+    from train.learners.sb3.wrench import make_trained_policy
 
     out = Path(out)
     mode = tc.mode
@@ -419,7 +418,7 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
         vf_coef=tc.vf_coef, max_grad_norm=tc.max_grad_norm, policy_kwargs=policy_kwargs,
         tensorboard_log=str(out / "tb"), seed=run_seed, verbose=0, device="cpu")
     if resume:
-        from .checkpoint import latest
+        from train.runs.checkpoint import latest
 
         ckpt = latest(out)[1]  # the last complete checkpoint (model + statistics of one step)
         model.set_parameters(str(ckpt / "model.zip"), exact_match=True, device="cpu")
@@ -435,7 +434,7 @@ def _train(env_cfg: EnvConfig, tc: TrainConfig, out: str | Path, resume: bool, p
         return meta
 
     if tc.overlap:
-        from .overlap import RolloutWorker
+        from train.learners.sb3.overlap import RolloutWorker
 
         # started before the clock, like the env above; its own env has the same seed
         model.rollout_worker = RolloutWorker(env_cfg, tc, run_seed,

@@ -48,8 +48,7 @@ import numpy as np
 
 from coop_env import EnvConfig, make_config
 from coop_env.layout import agent_names
-
-from .checkpoint import append_csv_row
+from train.runs.checkpoint import append_csv_row
 
 MODES = ("shared", "independent")
 #: subdirectory of a checkpoint directory holding RLlib's own checkpoint
@@ -266,7 +265,7 @@ def _versions() -> dict[str, str]:
 
 
 def _validate(tc: dict[str, Any]) -> None:
-    from .config import TRAIN_SEED_LIMIT
+    from train.config.settings import TRAIN_SEED_LIMIT
 
     if tc["mode"] not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {tc['mode']!r}")
@@ -284,7 +283,7 @@ def _validate(tc: dict[str, Any]) -> None:
 
 def save(out: Path, algo, meta: dict[str, Any]):
     """Commit ``algo``'s checkpoint and ``meta`` as one whole checkpoint of ``out``."""
-    from .checkpoint import commit
+    from train.runs.checkpoint import commit
 
     return commit(out, lambda d: algo.save_to_path(str((d / RLLIB_DIR).resolve())), meta,
                   int(meta["timesteps_done"]))
@@ -297,8 +296,8 @@ def train(env_cfg: EnvConfig, tc: dict[str, Any], out: str | Path, resume: bool 
     meta)`` is called after every committed checkpoint (Ray Tune reporting)."""
     import ray
 
-    from .checkpoint import latest
-    from .ppo import _Stop
+    from train.learners.sb3.training import _Stop
+    from train.runs.checkpoint import latest
 
     tc = {**DEFAULTS, **tc}
     _validate(tc)
@@ -514,7 +513,7 @@ def training_config_from_args(args: argparse.Namespace) -> dict[str, Any]:
 def resume_dir(path: str | Path, framework: str | None = None) -> dict[str, Any]:
     """The ``config.json`` of the run directory ``path`` to resume; ``ValueError`` saying what
     was expected otherwise (``framework``: ``rllib`` or ``sb3`` runs only)."""
-    from .checkpoint import is_run_dir, read_meta
+    from train.runs.checkpoint import is_run_dir, read_meta
 
     if not Path(path).is_dir() or not is_run_dir(path):
         raise ValueError(f"--resume {path}: not a run directory (expected a directory with the "

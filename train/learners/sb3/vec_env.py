@@ -57,8 +57,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 from coop_env import CoopPushCore, EnvConfig, make_config
 from coop_env.layout import agent_names, obs_dim, state_dim
-
-from .config import MODES
+from train.config.settings import MODES
 
 __all__ = ["MODES", "CoopPushVecEnv", "check_vecenv", "make_baseline_policy"]
 

@@ -36,8 +36,7 @@ from pathlib import Path
 
 from baselines.policy import POLICY_NAMES
 from coop_env.config import add_env_arguments, env_config_from_args
-
-from .config import TrainConfig
+from train.config.settings import TrainConfig
 
 BUDGETS = {
     # per-run environment steps, evaluation episodes, TrainConfig changes, bootstrap replicates
@@ -93,9 +92,9 @@ def _clear_previous(run_dir: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .evaluate import format_table
-    from .ppo import train
-    from .report import compare
+    from train.evaluation.protocol import format_table
+    from train.learners.sb3.training import train
+    from train.reports.compare import compare
 
     t0 = time.time()
     b = dict(BUDGETS[args.budget])

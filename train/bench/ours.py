@@ -241,7 +241,7 @@ def bench_baseline(B: int, seconds: float, seed: int = 0) -> dict[str, Any]:
 def bench_coordination(n: int, seed: int = 0, quick: bool = False) -> dict[str, Any]:
     """``train.bench_coordination.benchmark(n, seed)``: minimax force distribution (eq. 37-42)
     decisions/s, fast solver batched (B = n) and one at a time, and the cvxpy reference."""
-    mod = importlib.import_module("train.bench_coordination")
+    mod = importlib.import_module("train.bench.coordination")
     fn = getattr(mod, "benchmark", None)
     if fn is None:
         raise ImportError("train.bench_coordination has no benchmark(n, seed)")
@@ -682,14 +682,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", action="store_true",
                         help="print cProfile hot spots of parallel_env.step, core.step and core.reset "
                              "instead")
-    from .bench_train import add_train_bench_arguments  # the --train section
+    from train.bench.training import add_train_bench_arguments  # the --train section
 
     add_train_bench_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     if getattr(args, "train", False):  # training throughput and time to the planner's tracking
-        from .bench_train import run_train_cmd
+        from train.bench.training import run_train_cmd
 
         return run_train_cmd(args)
     batch = args.batch if args.batch is not None else (256 if args.quick else 4096)

@@ -168,7 +168,7 @@ def make_eval_policy(spec: Any, cfg: EnvConfig, num_envs: int, core: CoopPushCor
 
             return make_policy(s, cfg, num_envs, core=core)
         if Path(s).is_dir():
-            from .policies import load_policy
+            from train.learners.sb3.networks import load_policy
 
             return load_policy(s, cfg, num_envs, core=core)
         raise ValueError(f"policy must be one of {ANALYTIC} or a training run directory, got {s!r}")
@@ -349,8 +349,7 @@ def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
     """The env config: the defaults changed by the env flags given; when a run directory is
     evaluated, that run's own config with only the flags given changed."""
     from coop_env.config import env_config_from_args
-
-    from .policies import read_run_config
+    from train.learners.sb3.networks import read_run_config
 
     runs = [p for p in policies if p not in ANALYTIC]
     base = dict(read_run_config(runs[0])["env_config"]) if runs else None
