@@ -33,17 +33,17 @@ nominal cone.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 
 from coop_env import EnvConfig, grasp_matrix, make_config
 from coop_env.layout import agent_names, forces_to_actions, reachable_mu, state_layout
 
-from . import hinf
 from .hinf import (
     DEFAULT_ETA,
     DEFAULT_GAIN_MARGIN,
@@ -52,14 +52,14 @@ from .hinf import (
     PAPER_Q,
     NeuralApproximator,
     NNHinfController,
-    check_sampling,
     hinf_design,
-    min_stable_rho,
 )
+from .sampled import check_sampling, gain_margin, min_stable_rho
 
 __all__ = [
     "POLICY_NAMES",
     "PolicySpec",
+    "PlannerSettings",
     "policy_requirements",
     "available_policies",
     "default_rho",
@@ -121,7 +121,7 @@ def default_rho(control_dt: float, eta: float = DEFAULT_ETA,
                 Q: Any = PAPER_Q, xi_norm2: float = 17.0) -> float:
     """The smallest rho (``R = rho^2 I``) whose sampled loop at ``control_dt`` keeps the gain
     margin ``margin`` with the adaptation running and frozen
-    (:func:`baselines.hinf.min_stable_rho`), rounded up to 3 significant digits: 0.345 at
+    (:func:`baselines.sampled.min_stable_rho`), rounded up to 3 significant digits: 0.345 at
     10 ms, 0.241 at 5 ms, 0.107 at 1 ms, 0.0475 at 0.2 ms (eta = 10, margin 2)."""
     key = (float(control_dt), float(eta), float(margin), float(xi_norm2),
            np.asarray(K1, float).tobytes(), np.asarray(K2, float).tobytes(),
@@ -138,30 +138,57 @@ def _coordination():
     return coordination
 
 
+@dataclass(frozen=True, eq=False)
+class PlannerSettings:
+    """The planner's design choices (Section III), the defaults the paper's and docs/design.md's.
+
+    ``rho`` (default: the smallest the control period holds with ``margin``, :func:`default_rho`),
+    ``eta`` (adaptation gain, :data:`baselines.hinf.DEFAULT_ETA`), ``K1``, ``K2``, ``Q``, ``R``
+    (eq. 21, 30; default the paper's and ``rho^2 I``), ``margin`` (gain margin for the default rho),
+    ``use_nn`` (the neural approximator, eq. 9-13), ``coordination`` (``"minimax"``, eq. 37, or
+    ``"qp"``), ``oracle`` (the true friction, mass and inertia; needs the core), ``anti_windup``
+    (freeze the adaptation where the wrench is unreachable), ``approximator``
+    (:class:`baselines.hinf.NeuralApproximator`), ``leakage``, ``theta_bound``, ``adaptation_sign``
+    (see :class:`baselines.hinf.NNHinfController`).
+    """
+
+    rho: float | None = None
+    eta: float = DEFAULT_ETA
+    K1: Any = field(default_factory=lambda: PAPER_K1)  # the paper's arrays themselves, not copies
+    K2: Any = field(default_factory=lambda: PAPER_K2)
+    Q: Any = field(default_factory=lambda: PAPER_Q)
+    R: Any = None
+    margin: float = DEFAULT_GAIN_MARGIN
+    use_nn: bool = True
+    coordination: str = "minimax"
+    oracle: bool = False
+    anti_windup: bool = True
+    approximator: NeuralApproximator | None = None
+    leakage: float = 0.0
+    theta_bound: float | None = None
+    adaptation_sign: float = 1.0
+
+
 class PlannerPolicy:
     """The two-level planner of Section III as a (batched) policy.
 
     Arguments: ``config`` (``EnvConfig`` or a dict of env keywords), ``num_envs`` (B), ``core``
-    (the ``CoopPushCore``; only the oracle reads it). Keywords: ``rho`` (default: the smallest the
-    control period holds with margin, :func:`default_rho`), ``eta`` (adaptation gain, default
-    :data:`baselines.hinf.DEFAULT_ETA`), ``K1``, ``K2``, ``Q``, ``R`` (eq. 21, 30; default the
-    paper's and ``rho^2 I``), ``margin`` (gain margin for the default rho), ``use_nn``,
-    ``coordination`` ('minimax' | 'qp'), ``oracle``, ``anti_windup`` (freeze the adaptation where
-    the wrench is unreachable), ``approximator`` (:class:`NeuralApproximator`), ``leakage``,
-    ``theta_bound``, ``adaptation_sign`` (see :class:`NNHinfController`).
+    (the ``CoopPushCore``; only the oracle reads it), ``settings`` (:class:`PlannerSettings`; the
+    policy's own defaults when ``None``) and keywords that change single settings (``rho=0.3``).
 
     ``stats`` counts the coordination solves (decisions = env-steps), the unreachable ones and
     the wall time spent in the solver."""
 
     name = "baseline"
+    #: the settings this policy starts from, and those it always has
+    defaults: ClassVar[dict[str, Any]] = {}
+    fixed: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, config: EnvConfig | dict | None = None, num_envs: int = 1, core: Any = None,
-                 *, rho: float | None = None, eta: float = DEFAULT_ETA, K1: Any = PAPER_K1,
-                 K2: Any = PAPER_K2, Q: Any = PAPER_Q, R: Any = None,
-                 margin: float = DEFAULT_GAIN_MARGIN, use_nn: bool = True,
-                 coordination: str = "minimax", oracle: bool = False, anti_windup: bool = True,
-                 approximator: NeuralApproximator | None = None, leakage: float = 0.0,
-                 theta_bound: float | None = None, adaptation_sign: float = 1.0):
+                 settings: PlannerSettings | None = None, **overrides: Any):
+        base = settings if settings is not None else PlannerSettings(**self.defaults)
+        self.settings = ps = dataclasses.replace(base, **{**overrides, **self.fixed})
+        coordination, oracle = ps.coordination, ps.oracle
         if config is None and core is not None:
             config = core.cfg
         if config is None:
@@ -188,24 +215,25 @@ class PlannerPolicy:
         if core is not None and core.n_fingers != self.n_fingers:
             raise ValueError(f"core has {core.n_fingers} fingers, config {self.n_fingers}")
         self.core = core
-        self.use_nn = bool(use_nn) and not self.oracle
-        eta_eff = float(eta) if self.use_nn else 0.0
+        self.use_nn = bool(ps.use_nn) and not self.oracle
+        eta_eff = float(ps.eta) if self.use_nn else 0.0
         self.dt = float(config.control_dt)
-        self.margin = float(margin)
-        net = approximator if approximator is not None else NeuralApproximator()
+        self.margin = float(ps.margin)
+        net = ps.approximator if ps.approximator is not None else NeuralApproximator()
+        rho = ps.rho
         if rho is None:
-            rho = default_rho(self.dt, eta_eff, self.margin, K1, K2, Q, net.n_neurons)
-        self.design = hinf_design(rho, K1, K2, Q, R)
+            rho = default_rho(self.dt, eta_eff, self.margin, ps.K1, ps.K2, ps.Q, net.n_neurons)
+        self.design = hinf_design(rho, ps.K1, ps.K2, ps.Q, ps.R)
         check_sampling(self.design, self.dt, eta=eta_eff, margin=1.0, xi_norm2=net.n_neurons)
         self.rho = float(rho)
         self.eta = eta_eff
         self.coordination = coordination
-        self.anti_windup = bool(anti_windup)
+        self.anti_windup = bool(ps.anti_windup)
         body = config.body
         self.controller = NNHinfController(
             self.design, body.mass, body.inertia, self.num_envs, eta=max(eta_eff, 0.0),
-            approximator=net, use_nn=self.use_nn, leakage=leakage,
-            theta_bound=theta_bound, adaptation_sign=adaptation_sign)
+            approximator=net, use_nn=self.use_nn, leakage=ps.leakage,
+            theta_bound=ps.theta_bound, adaptation_sign=ps.adaptation_sign)
         self.W = np.array(config.grasp.W, dtype=float)
         self.mu_f = float(config.mu_f)
         self.f_max = config.f_max
@@ -230,7 +258,7 @@ class PlannerPolicy:
         """JSON-able description (name, rho, eta, period, margin, options)."""
         return {"name": self.name, "rho": self.rho, "eta": self.eta, "control_dt": self.dt,
                 "gain_margin_required_for_default_rho": self.margin,
-                "gain_margin": hinf.gain_margin(self.design, self.dt, self.eta),
+                "gain_margin": gain_margin(self.design, self.dt, self.eta),
                 "use_nn": self.use_nn, "coordination": self.coordination,
                 "oracle": self.oracle, "anti_windup": self.anti_windup,
                 "n_neurons": self.controller.net.n_neurons}
@@ -325,30 +353,21 @@ class PDLPPolicy(PlannerPolicy):
     """``pd-lp``: the linear part only, ``u_bar = Mt^-1 (q_d'' - K1 e1 - K2 e2 + u0)``."""
 
     name = "pd-lp"
-
-    def __init__(self, config=None, num_envs: int = 1, core=None, **kw):
-        kw.setdefault("use_nn", False)
-        super().__init__(config, num_envs, core, **kw)
+    defaults = {"use_nn": False}
 
 
 class OraclePolicy(PlannerPolicy):
     """``oracle``: exact feedback linearisation with the true friction, mass and inertia."""
 
     name = "oracle"
-
-    def __init__(self, config=None, num_envs: int = 1, core=None, **kw):
-        kw["oracle"] = True
-        super().__init__(config, num_envs, core, **kw)
+    fixed = {"oracle": True}
 
 
 class QPPolicy(PlannerPolicy):
     """``qp``: the NN-H-infinity wrench split by minimum sum of squared forces."""
 
     name = "qp"
-
-    def __init__(self, config=None, num_envs: int = 1, core=None, **kw):
-        kw.setdefault("coordination", "qp")
-        super().__init__(config, num_envs, core, **kw)
+    defaults = {"coordination": "qp"}
 
 
 _CLASSES = {"baseline": BaselinePolicy, "pd-lp": PDLPPolicy, "oracle": OraclePolicy,
@@ -358,7 +377,7 @@ _CLASSES = {"baseline": BaselinePolicy, "pd-lp": PDLPPolicy, "oracle": OraclePol
 def make_policy(name: str, config: EnvConfig | dict | None = None, num_envs: int = 1,
                 core: Any = None, **kw: Any) -> PlannerPolicy:
     """Build planner policy ``name`` (one of :data:`POLICY_NAMES`) for ``num_envs`` envs of
-    ``config``; ``oracle`` needs ``core=``. Keywords go to :class:`PlannerPolicy`."""
+    ``config``; ``oracle`` needs ``core=``. Keywords change single :class:`PlannerSettings`."""
     if name not in _CLASSES:
         raise ValueError(f"policy name must be one of {POLICY_NAMES}, got {name!r}")
     return _CLASSES[name](config, num_envs, core, **kw)

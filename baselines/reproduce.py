@@ -32,7 +32,7 @@ import numpy as np
 
 from coop_env import CoopPushCore, make_config, wrap_angle
 
-from . import hinf
+from . import hinf, sampled
 from .hinf import PAPER_EIGENVALUES, PAPER_P, PAPER_RHOS, hinf_design
 from .policy import make_policy
 
@@ -45,10 +45,10 @@ __all__ = ["add_arguments", "run", "reproduction_period", "simulate", "CANDIDATE
 def reproduction_period(rho: float, eta: float = hinf.DEFAULT_ETA,
                         margin: float = hinf.DEFAULT_GAIN_MARGIN) -> float:
     """The longest period in :data:`CANDIDATE_PERIODS` at which ``rho`` keeps gain margin
-    ``margin`` (:func:`baselines.hinf.is_sampled_stable`)."""
+    ``margin`` (:func:`baselines.sampled.is_sampled_stable`)."""
     d = hinf_design(rho)
     for h in CANDIDATE_PERIODS:
-        if hinf.is_sampled_stable(d, h, margin, eta):
+        if sampled.is_sampled_stable(d, h, margin, eta):
             return h
     raise ValueError(f"rho={rho}: no candidate period keeps gain margin {margin}")
 
@@ -233,9 +233,9 @@ def _errata_checks(cfg) -> dict[str, Any]:
         "W_printed": Wp.tolist(),
         "W_entry_matches_printed": w_match,
         "printed_neuron_constant_in_q2": bool(np.ptp(printed, axis=0).max() < 1e-12),
-        "max_stable_period_ms_no_margin": {f"{r:g}": 1e3 * hinf.max_stable_period(r)
+        "max_stable_period_ms_no_margin": {f"{r:g}": 1e3 * sampled.max_stable_period(r)
                                            for r in PAPER_RHOS},
-        "max_stable_period_ms_6dB": {f"{r:g}": 1e3 * hinf.max_stable_period(r, 2.0)
+        "max_stable_period_ms_6dB": {f"{r:g}": 1e3 * sampled.max_stable_period(r, 2.0)
                                      for r in PAPER_RHOS},
         "fast_pole_per_rho": {f"{r:g}": float(np.min(hinf_design(r).closed_loop_eigenvalues.real))
                               for r in PAPER_RHOS},
@@ -335,10 +335,10 @@ def run(args: argparse.Namespace) -> int:
         summary["runs"][f"{rho:g}"] = {
             "rho": rho, "control_dt": h, "physics_dt": rec["config"].physics_dt,
             "steps": len(rec["wrench"]),
-            "gain_margin": hinf.gain_margin(d, h, args.eta),
-            "max_stable_period_ms": 1e3 * hinf.max_stable_period(rho, 1.0, args.eta),
+            "gain_margin": sampled.gain_margin(d, h, args.eta),
+            "max_stable_period_ms": 1e3 * sampled.max_stable_period(rho, 1.0, args.eta),
             "closed_loop_eigenvalues": _cplx(d.closed_loop_eigenvalues),
-            "sampled_spectral_radius": hinf.sampled_spectral_radius(d, h, 1.0, args.eta),
+            "sampled_spectral_radius": sampled.sampled_spectral_radius(d, h, 1.0, args.eta),
             "metrics": m, "figures": figs,
         }
         print(f"rho={rho:g} h={h * 1e3:g} ms: rms_pos_err={m['rms_pos_err']:.4f} m "

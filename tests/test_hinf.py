@@ -14,15 +14,17 @@ from baselines.hinf import (
     PAPER_RHOS,
     NeuralApproximator,
     NNHinfController,
-    check_sampling,
     error_dynamics,
-    gain_margin,
     hinf_design,
+    solve_riccati_like,
+)
+from baselines.sampled import (
+    check_sampling,
+    gain_margin,
     is_sampled_stable,
     max_stable_period,
     min_stable_rho,
     sampled_closed_loop,
-    solve_riccati_like,
 )
 
 

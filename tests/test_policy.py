@@ -4,13 +4,14 @@ env interfaces (baselines.policy; paper Section III-IV, docs/design.md, errata 4
 import numpy as np
 import pytest
 
-from baselines.hinf import DEFAULT_GAIN_MARGIN, hinf_design, is_sampled_stable
+from baselines.hinf import DEFAULT_GAIN_MARGIN, hinf_design
 from baselines.policy import (
     POLICY_NAMES,
     default_rho,
     make_policy,
     policy_requirements,
 )
+from baselines.sampled import is_sampled_stable
 from coop_env import CoopPushCore, grasp_matrix, make_config
 
 #: After 6 s on the paper task at 10 ms with the default rho, every env of every preset must
