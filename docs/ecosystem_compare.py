@@ -4,7 +4,7 @@ Both train on the same task (BenchMARL: MLP actor and centralized critic on the 
 settings except, with ``--benchmarl-recipe matched`` (the default), the batch and epoch layout and the
 learning rate set to ours, :data:`MATCHED`; ours: ``coop-push train --mode shared``, the package's
 recipe), with the same torch thread count, and are then evaluated
-by the same protocol, ``train.evaluate.evaluate_policy_on_seeds`` on the same fixed evaluation
+by the same protocol, ``train.evaluation.protocol.evaluate_policy_on_seeds`` on the same fixed evaluation
 seeds (deterministic actions): RMS position and orientation error, mean and peak of the largest
 normal force per step, and each one's training wall clock.
 
@@ -34,7 +34,7 @@ SHOW = (("rms_pos_err", "RMS position error (cm)", 100.0), ("rms_theta_err", "RM
         ("return", "return", 1.0))
 
 
-#: BenchMARL experiment fields laid out as our PPO recipe (train/config.py defaults): batches of 256 envs
+#: BenchMARL experiment fields laid out as our PPO recipe (train/config/settings.py defaults): batches of 256 envs
 #: x 32 steps, 5 epochs of 4 minibatches, learning rate 3e-4 (BenchMARL's defaults: 10 envs x 600 steps,
 #: 45 epochs of minibatches of 400, lr 5e-5, i.e. 34 times the gradient steps per environment step)
 MATCHED = dict(on_policy_collected_frames_per_batch=8192, on_policy_n_envs_per_worker=256,
@@ -64,7 +64,13 @@ class BenchMARLPolicy:
 
 def _evaluate(policy: Any, task: str, episodes: int, seed: int) -> dict[str, Any]:
     from coop_env import make_config
-    from train.evaluation.protocol import aggregate, evaluate_policy_on_seeds, evaluation_seeds
+    from train.config.seeds import evaluation_seeds
+    from train.evaluation.protocol import evaluate_policy_on_seeds
+    from train.evaluation.statistics import aggregate
+    from train.learners.frameworks import policy_source
+
+    if isinstance(policy, (str, Path)):  # a run directory
+        policy = policy_source(policy)
 
     res = evaluate_policy_on_seeds(policy, make_config(task=task), evaluation_seeds(seed, episodes), traces=False)
     return aggregate(res["episodes"])

@@ -29,9 +29,9 @@ import sys
 import time
 from pathlib import Path
 
-from train.config.settings import METHODS as ALL_METHODS
+from train.config.methods import METHODS as ALL_METHODS
 
-METHODS = {m: list(ALL_METHODS[m]) for m in ("centralized", "shared", "ctde", "centralized-residual")}
+METHODS = {m: list(ALL_METHODS[m].flags) for m in ("centralized", "shared", "ctde", "centralized-residual")}
 
 
 def sh(args: list[str], log: Path) -> float:

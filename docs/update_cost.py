@@ -30,7 +30,7 @@ def main() -> None:
 
     from coop_env import make_config
     from train.config.settings import TrainConfig
-    from train.learners.sb3.training import _lean_ppo_class
+    from train.learners.sb3.lean_ppo import LeanPPO
     from train.learners.sb3.vec_env import CoopPushVecEnv
 
     th.set_num_threads(a.threads)
@@ -39,7 +39,7 @@ def main() -> None:
                            mode=tc.mode, seed=0)
     venv = VecNormalize(VecMonitor(venv0))
     arch = list(tc.net_arch)
-    model = _lean_ppo_class()("MlpPolicy", venv, n_steps=tc.n_steps, batch_size=tc.batch_size(), n_epochs=tc.n_epochs,
+    model = LeanPPO("MlpPolicy", venv, n_steps=tc.n_steps, batch_size=tc.batch_size(), n_epochs=tc.n_epochs,
                  learning_rate=tc.learning_rate, seed=0, device="cpu",
                  policy_kwargs=dict(net_arch=dict(pi=arch, vf=arch),
                                     optimizer_kwargs=dict(eps=1e-5, fused=True)))

@@ -1,4 +1,5 @@
-"""``coop-push bench`` (train/bench.py): the quick run gives well-formed figures; peers optional."""
+"""``coop-push bench`` (train/bench/): the quick run gives well-formed figures; peers optional; the
+machine it ran on is in the table and the JSON."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import gymnasium
 import pytest
 
 import coop_env  # noqa: F401 - registers CoopPush-v0
-from train import bench
+from train.bench import machine, ours, peers, profile, suite, table, timing
 from train.cli import main
 
 
@@ -52,7 +53,7 @@ def test_quick_json_ours_figures(quick):
         assert _finite_positive(f["per_s"]) and _finite_positive(f["ms_per_call"]), name
         # env-steps/s = B / seconds per call
         assert f["per_s"] == pytest.approx(f["batch"] * 1e3 / f["ms_per_call"], rel=1e-9)
-        assert f["batch"] == 256 and f["fingers"] == 3 and f["calls"] >= 2 * bench.CHUNKS
+        assert f["batch"] == 256 and f["fingers"] == 3 and f["calls"] >= 2 * timing.CHUNKS
     # the step calls alone are faster than the loop with its resets, measured over the same calls
     assert ours["core_step_only"]["per_s"] > ours["core"]["median_per_s"]
     assert 0.0 < ours["core"]["reset_share"] < 1.0
@@ -77,6 +78,28 @@ def test_quick_json_ours_figures(quick):
         assert ours.get(name) is None and msg, name
 
 
+def test_table_and_json_say_which_machine(quick):
+    """CPU model, vector extensions, logical CPUs, numba's threads and threading layer, torch's
+    threads: in the JSON, and in the table's first lines."""
+    m = quick["machine"]
+    assert m["cpus"] >= 1 and m["cpu"] and m["numba_threads"] >= 1
+    assert m["numba_threading_layer"] in ("tbb", "omp", "workqueue")  # known once a parallel kernel ran
+    assert set(m["vector_extensions"]) <= set(machine.VECTOR_EXTENSIONS)
+    try:
+        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        flags = None
+    if flags is not None:  # what the CPU reports, in the benchmark's words
+        assert [x for x in machine.VECTOR_EXTENSIONS if x in flags] == m["vector_extensions"]
+    assert m["torch_threads"] is None  # the simulator's benchmarks run without torch in the process
+    head = "\n".join(table.format_table(quick).splitlines()[:3])
+    for text in (f"{m['cpus']} logical CPUs", m["cpu"], *m["vector_extensions"],
+                 f"numba {m['numba_threads']}, {m['numba_threading_layer']} layer", "torch not loaded"):
+        assert text in head, text
+    with_torch = table.format_table({**quick, "machine": {**m, "torch_threads": 2}})
+    assert "torch 2;" in with_torch
+
+
 def test_quick_memory_and_scaling(quick):
     mem = quick["ours"]["memory"]
     cells = quick["ours"]["core"]["cells"]
@@ -85,9 +108,9 @@ def test_quick_memory_and_scaling(quick):
     assert _finite_positive(mem["tracemalloc_bytes_per_env"])
     assert mem["tracemalloc_bytes_per_env"] >= 8 * cells
     sc = quick["ours"]["scaling"]
-    assert [r["quadrature"] for r in sc["quadrature"]] == list(bench.QUADRATURES)
-    assert [r["cells"] for r in sc["quadrature"]] == [3 * q * q for q in bench.QUADRATURES]
-    assert [r["fingers"] for r in sc["fingers"]] == list(bench.FINGERS)
+    assert [r["quadrature"] for r in sc["quadrature"]] == list(ours.QUADRATURES)
+    assert [r["cells"] for r in sc["quadrature"]] == [3 * q * q for q in ours.QUADRATURES]
+    assert [r["fingers"] for r in sc["fingers"]] == list(ours.FINGERS)
     assert [r["batch_size"] for r in sc["batch"]] == [1, 64]
     for kind in sc.values():
         for r in kind:
@@ -97,7 +120,7 @@ def test_quick_memory_and_scaling(quick):
 
 def _no_coordination(monkeypatch) -> None:
     """The coordination figure (cvxpy compile included) is covered by the quick run; skip it."""
-    monkeypatch.setattr(bench, "bench_coordination", lambda n, seed=0, quick=False: {
+    monkeypatch.setattr(ours, "bench_coordination", lambda n, seed=0, quick=False: {
         "fast_batched_per_s": 1.0, "cvxpy_per_s": 1.0})
 
 
@@ -111,26 +134,26 @@ def test_table_output_and_bad_arguments(capsys, monkeypatch):
     assert "--batch" in capsys.readouterr().err
     assert main(["bench", "--quick", "--seconds", "-1"]) == 2
     with pytest.raises(ValueError, match="batch"):
-        bench.run_benchmarks(batch=0)
+        suite.run_benchmarks(batch=0)
     with pytest.raises(ValueError, match="seconds"):
-        bench.run_benchmarks(seconds=float("nan"))
+        suite.run_benchmarks(seconds=float("nan"))
 
 
 def test_time_rate_counts_calls():
-    r = bench.time_rate(lambda: time.sleep(0.01), 0.09, warmup=1)
+    r = timing.time_rate(lambda: time.sleep(0.01), 0.09, warmup=1)
     # sleep only ever lasts longer: at most 100 calls/s, and the loop overhead is tiny
-    assert 20 < r["calls_per_s"] <= 101 and r["calls"] >= 2 * bench.CHUNKS
+    assert 20 < r["calls_per_s"] <= 101 and r["calls"] >= 2 * timing.CHUNKS
     assert r["median_calls_per_s"] <= r["calls_per_s"] and r["seconds"] >= 0.09
 
 
 def test_finger_contacts_scaling_configs():
-    for n in bench.FINGERS:
-        cfg, _closure = bench._config_for_fingers(n)
+    for n in ours.FINGERS:
+        cfg, _closure = ours._config_for_fingers(n)
         assert cfg.n_fingers == n
-    assert bench._config_for_fingers(2)[1] is False  # two pushing fingers are never force-closure
-    assert bench._config_for_fingers(3)[1] is True
+    assert ours._config_for_fingers(2)[1] is False  # two pushing fingers are never force-closure
+    assert ours._config_for_fingers(3)[1] is True
     with pytest.raises(ValueError, match="fingers"):
-        bench.finger_contacts(5)
+        ours.finger_contacts(5)
 
 
 def test_ratios_and_targets_from_figures(monkeypatch):
@@ -138,17 +161,17 @@ def test_ratios_and_targets_from_figures(monkeypatch):
     def fig(per_s, **kw):
         return {"per_s": per_s, "median_per_s": per_s, "ms_per_call": 1.0, "calls": 6, **kw}
 
-    monkeypatch.setattr(bench, "bench_parallel_env", lambda s, seed=0: fig(40_000.0))
-    monkeypatch.setattr(bench, "bench_core", lambda B, s, seed=0, **k: fig(2e6, step_only=fig(3e6)))
-    monkeypatch.setattr(bench, "bench_vector_env", lambda B, s, seed=0: fig(5e5))
-    monkeypatch.setattr(bench, "bench_baseline", lambda B, s, seed=0: fig(30_000.0))
-    monkeypatch.setattr(bench, "bench_coordination", lambda n, seed=0, quick=False: {
+    monkeypatch.setattr(ours, "bench_parallel_env", lambda s, seed=0: fig(40_000.0))
+    monkeypatch.setattr(ours, "bench_core", lambda B, s, seed=0, **k: fig(2e6, step_only=fig(3e6)))
+    monkeypatch.setattr(ours, "bench_vector_env", lambda B, s, seed=0: fig(5e5))
+    monkeypatch.setattr(ours, "bench_baseline", lambda B, s, seed=0: fig(30_000.0))
+    monkeypatch.setattr(ours, "bench_coordination", lambda n, seed=0, quick=False: {
         "fast_batched_per_s": 1e6, "fast_single_per_s": 2e4, "cvxpy_per_s": 200.0})
-    monkeypatch.setattr(bench, "bench_memory", lambda *a, **k: {})
-    monkeypatch.setattr(bench, "bench_scaling", lambda *a, **k: {})
-    monkeypatch.setattr(bench, "bench_mpe2", lambda s, seed=0: fig(4_000.0))
-    monkeypatch.setattr(bench, "bench_vmas", lambda B, s, seed=0: fig(1e6))
-    res = bench.run_benchmarks(batch=64, seconds=0.01, peers=True)
+    monkeypatch.setattr(ours, "bench_memory", lambda *a, **k: {})
+    monkeypatch.setattr(ours, "bench_scaling", lambda *a, **k: {})
+    monkeypatch.setattr(peers, "bench_mpe2", lambda s, seed=0: fig(4_000.0))
+    monkeypatch.setattr(peers, "bench_vmas", lambda B, s, seed=0: fig(1e6))
+    res = suite.run_benchmarks(batch=64, seconds=0.01, peers=True)
     assert res["ratios"]["parallel_env_vs_mpe2"] == pytest.approx(10.0)
     assert res["ratios"]["core_vs_vmas"] == pytest.approx(2.0)
     assert res["ratios"]["core_step_only_vs_vmas"] == pytest.approx(3.0)
@@ -181,7 +204,7 @@ def test_peers_measured_when_installed(capsys, monkeypatch):
     mpe, vm = res["peers"]["mpe2_simple_spread"], res["peers"]["vmas_transport"]
     assert mpe is not None and vm is not None, res["errors"]
     assert _finite_positive(mpe["per_s"]) and mpe["agents"] == 3
-    assert mpe["scenario"] == bench.mpe2_simple_spread()[0] and mpe["version"]  # named in the JSON
+    assert mpe["scenario"] == peers.mpe2_simple_spread()[0] and mpe["version"]  # named in the JSON
     assert _finite_positive(vm["per_s"]) and vm["batch"] == 64
     by_threads = vm["per_s_by_torch_threads"]  # the ratio is against VMAS' better thread setting
     assert "1" in by_threads and vm["per_s"] == pytest.approx(max(by_threads.values()))
@@ -192,7 +215,7 @@ def test_peers_measured_when_installed(capsys, monkeypatch):
 
 
 def test_profile_report_names_the_hot_paths():
-    rep = bench.profile_report(batch=64, steps=1, top=5)
+    rep = profile.profile_report(batch=64, steps=1, top=5)
     for text in ("parallel_env.step", "core.step B=64", "core.reset of 4 of 64 envs", "tottime"):
         assert text in rep
     assert "task_kernels.py" in rep  # the fused numba step kernel shows up in the step profiles
@@ -208,17 +231,17 @@ def test_mpe2_scenario_follows_the_installed_release(monkeypatch):
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, "mpe2", types.ModuleType("mpe2"))  # not a package: submodules absent
     monkeypatch.setitem(sys.modules, "mpe2.simple_spread_v3", v3)
-    assert bench.mpe2_simple_spread() == ("simple_spread_v3", v3)
+    assert peers.mpe2_simple_spread() == ("simple_spread_v3", v3)
     monkeypatch.setitem(sys.modules, "mpe2.simple_spread_v4", v4)
-    assert bench.mpe2_simple_spread() == ("simple_spread_v4", v4)
+    assert peers.mpe2_simple_spread() == ("simple_spread_v4", v4)
     monkeypatch.delitem(sys.modules, "mpe2.simple_spread_v3")
     monkeypatch.delitem(sys.modules, "mpe2.simple_spread_v4")
     with pytest.raises(ImportError, match="simple_spread_v4"):
-        bench.mpe2_simple_spread()
+        peers.mpe2_simple_spread()
     res = {"machine": {"cpus": 2, "cpu": "x", "python": "3", "numpy": "2", "numba": "0", "numba_threads": 2,
                        "load_average_1min": 0.0},
            "settings": {"batch": 64, "seconds": 0.1, "chunks": 3}, "ours": {}, "ratios": {}, "targets": {},
            "errors": {}, "wall_seconds": 1.0,
            "peers": {"mpe2_simple_spread": {"per_s": 4000.0, "ms_per_call": 0.25, "version": "1.2.0",
                                             "scenario": "simple_spread_v4"}}}
-    assert "mpe2 1.2.0 simple_spread_v4 (N=3)" in bench.format_table(res)
+    assert "mpe2 1.2.0 simple_spread_v4 (N=3)" in table.format_table(res)

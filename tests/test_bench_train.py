@@ -29,7 +29,8 @@ def test_bench_train_curves_without_stop(monkeypatch, tmp_path, capsys):
     rc = main(["bench", "--train", "--quick", "--recipes", "fast", "legacy", "--max-steps", "1024",
                "--eval-freq", "512", "--curves", str(png)])
     assert rc == 0
-    assert "legacy" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "legacy" in out and "logical CPUs" in out and "threads: numba" in out  # the machine it ran on
     data = json.loads(png.with_suffix(".json").read_text())
     for recipe in ("fast", "legacy"):
         run = data["recipes"][recipe]["runs"][0]

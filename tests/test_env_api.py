@@ -191,7 +191,7 @@ def test_aec_view_and_state() -> None:
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_cli_check_passes(capsys: pytest.CaptureFixture[str]) -> None:
-    from train import cmd_env
+    from train.commands import check as cmd_env
 
     p = argparse.ArgumentParser()
     cmd_env.add_arguments(p)

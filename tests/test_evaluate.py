@@ -1,4 +1,4 @@
-"""The evaluation protocol (train/evaluate.py) and the statistics of train/report.py."""
+"""The evaluation protocol (train/evaluation/protocol.py) and its statistics (train/evaluation/statistics.py)."""
 
 import json
 
@@ -7,14 +7,9 @@ import pytest
 
 from coop_env import CoopPushCore, make_config
 from train.cli import main
-from train.evaluation.protocol import (
-    aggregate,
-    evaluate_policy_on_seeds,
-    evaluation_seeds,
-    iqm,
-)
-from train.learners.sb3.training import TRAIN_SEED_LIMIT, validation_seeds
-from train.reports.compare import probability_of_improvement, stratified_bootstrap
+from train.config.seeds import TRAIN_SEED_LIMIT, evaluation_seeds, validation_seeds
+from train.evaluation.protocol import evaluate_policy_on_seeds
+from train.evaluation.statistics import aggregate, iqm, probability_of_improvement, stratified_bootstrap
 
 CFG = make_config(max_cycles=40)
 

@@ -1,4 +1,4 @@
-"""The marl-eval JSON layout written by ``coop-push compare`` (train/report.py)."""
+"""The marl-eval JSON layout written by ``coop-push compare`` (train/reports/marl_eval.py)."""
 
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from train.evaluation.protocol import METRICS
-from train.reports.compare import MARL_EVAL_METRICS, marl_eval_layout, marl_eval_runs
+from train.reports.marl_eval import MARL_EVAL_METRICS, marl_eval_layout, marl_eval_runs
 
 
 def _eps(n, v):
@@ -78,11 +78,14 @@ def test_layout_loads_with_marl_eval():
 
 
 def test_method_name_tells_the_learner_action_and_force_weight():
-    from train.reports.compare import method_name
+    from train.config.methods import method_of
+
+    def method_name(meta):  # a run's name in reports and marl-eval files: the method's one name
+        return method_of(meta["training"]).label(meta["env_config"])
 
     meta = {"env_config": {}, "training": {"mode": "shared"}}
-    assert method_name(meta) == "ppo-shared"
+    assert method_name(meta) == "shared"
     assert method_name({**meta, "training": {"mode": "shared", "framework": "rllib"}}) == "rllib-shared"
     wrench = {"env_config": {"reward_weights": {"force": 1.0}},
               "training": {"mode": "centralized", "action": "wrench", "residual": True}}
-    assert method_name(wrench) == "ppo-centralized+wrench+residual+force1"
+    assert method_name(wrench) == "centralized-wrench-residual-f1"

@@ -1,4 +1,4 @@
-"""The held-out friction split of ``coop-push evaluate`` / ``compare`` (train/evaluate.py)."""
+"""The held-out friction split of ``coop-push evaluate`` / ``compare`` (train/evaluation/splits.py)."""
 
 import json
 
@@ -7,13 +7,10 @@ import pytest
 
 from coop_env import CoopPushCore, make_config
 from train.cli import main
-from train.evaluation.protocol import (
-    evaluate_policy_on_seeds,
-    evaluation_seeds,
-    generalisation_gap,
-    ood_options,
-    split_options,
-)
+from train.config.seeds import evaluation_seeds
+from train.evaluation.protocol import evaluate_policy_on_seeds
+from train.evaluation.splits import ood_options, split_options
+from train.evaluation.statistics import generalisation_gap
 from train.reports.compare import compare
 
 SEEDS = evaluation_seeds(0, 6)

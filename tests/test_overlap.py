@@ -1,4 +1,4 @@
-"""``overlap``: rollouts collected in a worker process while the learner updates (train/overlap.py)."""
+"""``overlap``: rollouts collected in a worker process while the learner updates (train/learners/sb3/overlap.py)."""
 
 import copy
 import json
@@ -12,6 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from coop_env import make_config
 from train.config.settings import TrainConfig
+from train.learners.sb3.layout import SlotLayout
 from train.learners.sb3.networks import build_sb3_policy
 from train.learners.sb3.training import train
 
@@ -45,7 +46,9 @@ class Record(BaseCallback):
 
 def _log_prob_and_value(spaces, weights, obs, actions):
     tc = tiny()
-    p = build_sb3_policy(tc.mode, *spaces, tc.net_arch, tc.activation, tc.log_std, 0)
+    layout = SlotLayout(tc.mode, CFG.n_fingers)
+    assert (layout.observation_space, layout.action_space) == spaces
+    p = build_sb3_policy(tc, layout)
     p.load_state_dict(weights)
     with th.no_grad():
         v, lp, _ = p.evaluate_actions(th.as_tensor(obs.reshape(-1, obs.shape[-1])),

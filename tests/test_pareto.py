@@ -1,4 +1,4 @@
-"""``coop-push pareto`` (train/pareto.py): job list, resuming, dominance, bad input, a tiny sweep."""
+"""``coop-push pareto`` (train/experiments/pareto.py): job list, resuming, dominance, bad input, a tiny sweep."""
 
 import json
 

@@ -104,7 +104,7 @@ def test_renderer_rejects_unknown_mode() -> None:
 def test_render_cli_writes_gif(tmp_path) -> None:
     import imageio.v2 as imageio
 
-    from train import cmd_render
+    from train.commands import render as cmd_render
 
     p = argparse.ArgumentParser()
     cmd_render.add_arguments(p)
@@ -121,7 +121,7 @@ def test_render_cli_writes_gif(tmp_path) -> None:
 def test_render_cli_writes_mp4(tmp_path) -> None:
     import imageio.v2 as imageio
 
-    from train import cmd_render
+    from train.commands import render as cmd_render
 
     p = argparse.ArgumentParser()
     cmd_render.add_arguments(p)
@@ -134,7 +134,7 @@ def test_render_cli_writes_mp4(tmp_path) -> None:
 def test_render_cli_mp4_without_ffmpeg_says_what_to_install(tmp_path, capsys, monkeypatch) -> None:
     import sys
 
-    from train import cmd_render
+    from train.commands import render as cmd_render
 
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # import now fails
     p = argparse.ArgumentParser()

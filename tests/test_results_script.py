@@ -9,7 +9,7 @@ import pytest
 
 from coop_env.presets import PRESETS
 from coop_env.trajectories import TASKS
-from train.config.settings import METHODS
+from train.config.methods import METHODS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "docs" / "results.sh"

@@ -1,4 +1,4 @@
-"""The SB3 VecEnv adapter (train/sb3_vec.py): SB3 checks, slot layout, episode ends, seeding."""
+"""The SB3 VecEnv adapter (train/learners/sb3/vec_env.py): SB3 checks, slot layout, episode ends, seeding."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""PPO training (train/ppo.py) and loading runs back as policies (train/policies.py)."""
+"""PPO training (train/learners/sb3/training.py) and loading runs back as policies (train/learners/)."""
 
 import json
 import os
@@ -11,8 +11,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from coop_env import CoopPushCore, make_config
 from train.cli import main
 from train.config.settings import TrainConfig
-from train.learners.sb3.networks import config_diff, load_policy
+from train.learners.frameworks import load_policy
 from train.learners.sb3.training import train
+from train.runs.run_dir import config_diff
 
 CFG = dict(task="circle", preset="pressure", max_cycles=60)
 
@@ -186,12 +187,12 @@ def test_lean_rollouts_equal_sb3_rollouts():
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from train.learners.sb3.training import _lean_ppo_class
+    from train.learners.sb3.lean_ppo import LeanPPO
     from train.learners.sb3.vec_env import CoopPushVecEnv
 
     cfg = make_config(**{**CFG, "max_cycles": 10, "termination": None})
     buffers = []
-    for cls in (PPO, _lean_ppo_class()):
+    for cls in (PPO, LeanPPO):
         venv = VecNormalize(VecMonitor(CoopPushVecEnv(4, config=cfg, mode="shared", seed=3)))
         model = cls("MlpPolicy", venv, n_steps=25, batch_size=50, seed=3, device="cpu",
                     policy_kwargs=dict(net_arch=[8]))

@@ -18,13 +18,8 @@ from coop_env.config import (
     make_config,
 )
 from train.cli import build_parser
-from train.config.settings import (
-    RECIPES,
-    TrainConfig,
-    add_train_arguments,
-    field_docs,
-    train_config_from_args,
-)
+from train.config.flags import add_settings_arguments, field_docs, settings_from_args
+from train.config.settings import RECIPES, TrainConfig
 
 #: a config.json "training" entry as written before TrainConfig existed
 OLD_TRAINING = {
@@ -124,9 +119,9 @@ def test_train_config_round_trip_and_old_run_dirs():
 
 def test_train_flags_generated_from_fields():
     p = argparse.ArgumentParser()
-    add_train_arguments(p)
-    assert train_config_from_args(p.parse_args([])) == TrainConfig()
-    tc = train_config_from_args(p.parse_args(["--mode", "centralized", "--lr", "1e-3", "--no-norm-reward",
+    add_settings_arguments(p)
+    assert settings_from_args(p.parse_args([])) == TrainConfig()
+    tc = settings_from_args(p.parse_args(["--mode", "centralized", "--lr", "1e-3", "--no-norm-reward",
                                               "--net-arch", "64,32", "--recipe", "legacy"]))
     assert (tc.mode, tc.learning_rate, tc.norm_reward, tc.net_arch) == ("centralized", 1e-3, False, [64, 32])
     assert (tc.n_envs, tc.n_steps) == (RECIPES["legacy"]["n_envs"], RECIPES["legacy"]["n_steps"])

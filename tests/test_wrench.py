@@ -1,4 +1,4 @@
-"""Learned wrench + minimax LP (train/wrench.py): the split, the residual base, bad input, a run."""
+"""Learned wrench + minimax LP (train/learners/sb3/wrench.py): the split, the residual base, bad input, a run."""
 
 import numpy as np
 import pytest
@@ -7,8 +7,10 @@ from baselines.coordination import minimax_distribution
 from baselines.policy import make_policy
 from coop_env import make_config
 from train.cli import main
-from train.learners.sb3.networks import load_policy
-from train.learners.sb3.wrench import WrenchMap, WrenchTrainedPolicy, WrenchVecEnv, action_of, wrench_scale
+from train.config.methods import method_of
+from train.learners.frameworks import load_policy
+from train.learners.sb3.trained import WrenchTrainedPolicy
+from train.learners.sb3.wrench import WrenchMap, WrenchVecEnv, wrench_scale
 
 CFG = make_config(max_cycles=40)
 
@@ -50,8 +52,8 @@ def test_bad_input_names_the_option():
     with pytest.raises(ValueError, match="mode='centralized'"):
         WrenchVecEnv(2, config=CFG, mode="shared")
     with pytest.raises(ValueError, match="action must be one of"):
-        action_of({"mode": "centralized", "action": "torque"})
-    assert action_of({"mode": "shared"}) == "finger"  # runs written before the option
+        method_of({"mode": "centralized", "action": "torque"})
+    assert method_of({"mode": "shared"}).action == "finger"  # runs written before the option
 
 
 def test_train_load_and_evaluate_a_wrench_run(tmp_path):

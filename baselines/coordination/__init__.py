@@ -37,7 +37,7 @@ Layout (one job per module; this module is the public API):
 - :mod:`.reference`: the HiGHS slow path and :func:`minimax_distribution_cvxpy`.
 
 The benchmark of the three solvers lives with the other benchmarks, in
-:mod:`train.bench_coordination` (``coop-push bench``).
+:mod:`train.bench.coordination` (``coop-push bench``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Whole checkpoints (train/checkpoint.py): a kill at any moment leaves the last complete
+"""Whole checkpoints (train/runs/checkpoint.py): a kill at any moment leaves the last complete
 checkpoint loadable as one. Needs no Ray (runs in the main suite too)."""
 
 import json
@@ -88,7 +88,7 @@ def test_commit_failure_keeps_previous_checkpoint(tmp_path):
 def test_sb3_run_killed_at_random_moments_loads_whole_checkpoint(tmp_path):
     """Kill ``coop-push train`` at random moments: model, statistics and config.json of the last
     checkpoint belong to the same step; the run loads without unpickling and resumes."""
-    from train.learners.sb3.networks import load_policy
+    from train.learners.frameworks import load_policy
 
     run = tmp_path / "sb3"
     rng = random.Random(1)

@@ -15,8 +15,10 @@ from conftest import TINY_RLLIB, cli, popen, stop  # noqa: E402
 
 from coop_env import make_config  # noqa: E402
 from train.cli import main  # noqa: E402
-from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds, evaluation_seeds  # noqa: E402
-from train.learners.rllib.training import _make_env, env_seed  # noqa: E402
+from train.config.seeds import evaluation_seeds  # noqa: E402
+from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds  # noqa: E402
+from train.learners.frameworks import policy_source  # noqa: E402
+from train.learners.rllib.algorithm import _make_env, env_seed  # noqa: E402
 from train.runs.checkpoint import latest  # noqa: E402
 
 ENV = make_config(max_cycles=50).to_dict()
@@ -40,7 +42,7 @@ def test_env_runners_get_distinct_reproducible_streams():
         obs, _ = env.reset(seed=123)  # RLlib's seed is ignored: the env seeds itself
         return np.stack([obs[a] for a in env.possible_agents])
 
-    import train.learners.rllib.training as rl
+    import train.learners.rllib.algorithm as rl
 
     rl._INSTANCES.clear()
     a1, b1 = first_obs(1), first_obs(2)
@@ -102,9 +104,9 @@ def test_rllib_kill_sigterm_resume_and_evaluate(tmp_path, capsys):
     assert res["seeds"] == evaluation_seeds(0, 2)
     assert set(res["results"]) == {"indep", "baseline"}
     assert set(res["results"]["indep"]) == set(res["results"]["baseline"]) == set(METRICS)
-    eps = evaluate_policy_on_seeds(str(run), make_config(**meta["env_config"]), [5, 6],
+    eps = evaluate_policy_on_seeds(policy_source(run), make_config(**meta["env_config"]), [5, 6],
                                    traces=False)["episodes"]
-    again = evaluate_policy_on_seeds(str(run), make_config(**meta["env_config"]), [5, 6],
+    again = evaluate_policy_on_seeds(policy_source(run), make_config(**meta["env_config"]), [5, 6],
                                      traces=False)["episodes"]
     assert eps == again  # deterministic actions
 

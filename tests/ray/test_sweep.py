@@ -10,7 +10,8 @@ pytest.importorskip("ray.tune")
 
 from conftest import TINY_RLLIB, TINY_SB3, cli  # noqa: E402
 
-from train.experiments.sweep import METHODS, plan  # noqa: E402
+from train.config.methods import METHODS  # noqa: E402
+from train.experiments.sweep import plan  # noqa: E402
 
 
 @pytest.mark.parametrize("args, words", [

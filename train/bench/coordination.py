@@ -1,6 +1,6 @@
 """Benchmark of the force-coordination solvers (paper eq. 37): decisions per second side by side.
 
-Used by ``coop-push bench`` (:func:`train.bench.bench_coordination`); run alone with
+Used by ``coop-push bench`` (:func:`train.bench.ours.bench_coordination`); run alone with
 ``python -c "from train.bench.coordination import benchmark; print(benchmark())"``.
 """
 

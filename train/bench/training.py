@@ -1,9 +1,9 @@
 """``coop-push bench --train``: training throughput and time to the planner's tracking.
 
-For each recipe (:data:`train.config.RECIPES`) and training seed, one ``coop-push train`` run
-(:func:`train.ppo.train`, ``--mode centralized`` unless ``--mode`` says otherwise, task ``circle``
+For each recipe (:data:`train.config.settings.RECIPES`) and training seed, one ``coop-push train`` run
+(:func:`train.learners.sb3.training.train`, ``--mode centralized`` unless ``--mode`` says otherwise, task ``circle``
 / preset ``pressure`` unless the env flags say otherwise) is evaluated every ``--eval-freq``
-environment steps on its held-out validation episodes (:func:`train.config.validation_seeds`)
+environment steps on its held-out validation episodes (:func:`train.config.seeds.validation_seeds`)
 and stopped as soon as its rms position error (the mean over those episodes) is at or below the
 paper's planner's (``baseline``) on the same episodes. Reported per run and as the IQM over
 seeds with the range (min, max):
@@ -34,7 +34,8 @@ README and ``docs/results/recipe-curves.png`` come from::
 from __future__ import annotations
 
 import argparse
-import csv
+import ast
+import dataclasses
 import json
 import math
 import sys
@@ -46,11 +47,17 @@ from typing import Any
 import numpy as np
 
 from coop_env import EnvConfig
-from coop_env.config import add_env_arguments
-from train.config.settings import RECIPES, TrainConfig, validation_seeds
+from coop_env.config import env_config_from_args
+from train.bench.machine import describe, machine_info
+from train.config.seeds import validation_seeds
+from train.config.settings import TrainConfig
+from train.evaluation.protocol import evaluate_policy_on_seeds
+from train.evaluation.statistics import iqm
+from train.learners.sb3.training import train
+from train.runs.logs import read_eval_log
 
-__all__ = ["add_train_bench_arguments", "run_train_bench", "run_train_cmd", "train_bench",
-           "format_train_table", "plot_curves", "TRAIN_TARGETS"]
+__all__ = ["run_train_bench", "train_bench", "merge_results", "format_train_table", "plot_curves",
+           "TRAIN_TARGETS"]
 
 #: targets on 2 CPU cores, centralized mode: figure -> (description, threshold, higher is better)
 TRAIN_TARGETS: dict[str, tuple[str, float, bool]] = {
@@ -61,56 +68,15 @@ _SUMMARY = ("env_steps_per_s", "steps_to_planner", "seconds_to_planner", "wall_t
             "update_percent", "rollout_steps_per_s", "update_steps_per_s")
 
 
-def add_train_bench_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``--train`` options of ``coop-push bench`` (the env flags come from ``coop_env.config``)."""
-    g = parser.add_argument_group("training benchmark (--train)")
-    g.add_argument("--train", action="store_true",
-                   help="measure training throughput and time to the planner's tracking instead")
-    g.add_argument("--recipes", nargs="+", choices=tuple(RECIPES), default=["fast"],
-                   help="recipes to measure (default fast)")
-    g.add_argument("--seeds", nargs="+", type=int, default=None,
-                   help="training seeds (default 0 1 2 3 4; --quick: 0)")
-    g.add_argument("--mode", choices=("shared", "centralized", "ctde"), default="centralized")
-    g.add_argument("--max-steps", type=int, default=None,
-                   help="environment steps per run at most (default 1000000; --quick 2048)")
-    g.add_argument("--eval-freq", type=int, default=None,
-                   help="evaluate every this many environment steps (default 10000)")
-    g.add_argument("--eval-episodes", type=int, default=16, help="validation episodes (default 16)")
-    g.add_argument("--curves", default=None, metavar="PNG",
-                   help="train to --max-steps without stopping and plot the learning curves "
-                        "(data in the same name with .json)")
-    g.add_argument("--from-json", nargs="+", default=None, metavar="JSON",
-                   help="no training: merge the recipes of earlier --curves JSON files (e.g. one "
-                        "per recipe, measured in parallel) and write --curves from them")
-    g.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
-                   help="change TrainConfig fields of every recipe, e.g. --set torch_threads=2 "
-                        "n_epochs=4")
-    g.add_argument("--runs-dir", default=None,
-                   help="keep the run directories here (default: a temporary directory)")
-    add_env_arguments(parser, only=("task", "preset", "f_max", "max_cycles", "force_weight"),
-                      title="environment of the training benchmark")
-
-
 def _planner_rms(cfg: EnvConfig, seeds: list[int]) -> float:
-    from train.evaluation.protocol import evaluate_policy_on_seeds
-
     eps = evaluate_policy_on_seeds("baseline", cfg, seeds, traces=False)["episodes"]
     return float(np.mean([e["rms_pos_err"] for e in eps]))
-
-
-def _read_log(path: Path) -> list[dict[str, float]]:
-    if not path.exists():
-        return []
-    with open(path, newline="") as f:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
 def train_bench(cfg: EnvConfig, recipe: str, seed: int, mode: str = "centralized",
                 max_steps: int = 1_000_000, eval_freq: int = 10_000, eval_episodes: int = 16,
                 stop: bool = True, run_dir: Path | None = None, **overrides: Any) -> dict[str, Any]:
     """One run of ``recipe`` with ``seed``: its figures and its learning curve."""
-    from train.learners.sb3.training import train
-
     tc = TrainConfig.recipe(recipe, **{**dict(mode=mode, seed=seed, timesteps=max_steps,
                                               eval_freq=eval_freq, eval_episodes=eval_episodes,
                                               checkpoint_freq=max_steps), **overrides})
@@ -129,7 +95,7 @@ def train_bench(cfg: EnvConfig, recipe: str, seed: int, mode: str = "centralized
         meta = train(cfg, tc, out, progress_bar=False, verbose=0, name=f"bench-{recipe}-s{seed}",
                      stop_when=stop_when)
         wall = time.perf_counter() - t0
-        curve = _read_log(out / "eval_log.csv")
+        curve = read_eval_log(out)
     steps, tw = int(meta["timesteps_done"]), float(meta["train_wall_s"])
     return {"recipe": recipe, "seed": seed, "mode": mode, "planner_rms_pos_err": target,
             "env_steps": steps, "train_wall_s": tw, "wall_s": wall,
@@ -157,8 +123,6 @@ def _phases(meta: dict[str, Any], steps: int) -> dict[str, float]:
 
 
 def _iqm(x: list[float]) -> float:
-    from train.evaluation.protocol import iqm
-
     return float(iqm(np.asarray(x, float))) if x else math.nan
 
 
@@ -176,9 +140,6 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _field_values(items: list[str]) -> dict[str, Any]:
     """``["n_epochs=4", "net_arch=[64, 64]"]`` -> TrainConfig field values (Python literals)."""
-    import ast
-    import dataclasses
-
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     out: dict[str, Any] = {}
     for item in items:
@@ -193,10 +154,8 @@ def _field_values(items: list[str]) -> dict[str, Any]:
 
 
 def run_train_bench(args: argparse.Namespace) -> dict[str, Any]:
-    """The ``--train`` benchmark of ``coop-push bench`` as one JSON-able dict."""
-    from coop_env.config import env_config_from_args
-    from train.bench.ours import machine_info
-
+    """The ``--train`` benchmark of ``coop-push bench`` as one JSON-able dict (``args``: the
+    command's flags, :mod:`train.commands.bench`)."""
     quick = bool(getattr(args, "quick", False))
     seeds = args.seeds if args.seeds is not None else ([0] if quick else [0, 1, 2, 3, 4])
     max_steps = args.max_steps or (2048 if quick else 1_000_000)
@@ -252,7 +211,7 @@ def merge_results(parts: list[dict[str, Any]]) -> dict[str, Any]:
 def plot_curves(res: dict[str, Any], png: Path) -> None:
     """Learning curves of every recipe and seed against env steps and training wall clock;
     writes ``png`` and the data as ``png`` with the suffix ``.json``."""
-    import matplotlib
+    import matplotlib  # matplotlib: only for plots
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -303,7 +262,7 @@ def format_train_table(res: dict[str, Any]) -> str:
     """Per recipe: IQM [min, max] over seeds of each figure; then the targets."""
     lines = [f"training benchmark: --mode {res['mode']}, {res['env_config']['task']}/"
              f"{res['env_config']['preset']}, evaluation every {res['eval_freq']} env steps "
-             f"(IQM [min, max] over seeds)"]
+             f"(IQM [min, max] over seeds)", *(f"  {x}" for x in describe(res["machine"]))]
     for recipe, d in res["recipes"].items():
         s = d["summary"]
         lines.append(f"  {recipe}: seeds {s['seeds']}, {s['reached_planner']} reached the planner")
@@ -320,24 +279,3 @@ def format_train_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def run_train_cmd(args: argparse.Namespace) -> int:
-    """``coop-push bench --train [--json]``: run, then print the table or the JSON."""
-    for name in ("max_steps", "eval_freq"):
-        v = getattr(args, name)
-        if v is not None and v < 1:
-            print(f"coop-push bench: --{name.replace('_', '-')} must be a positive int, got {v}",
-                  file=sys.stderr)
-            return 2
-    try:
-        if args.from_json:
-            if not args.curves:
-                raise ValueError("--from-json needs --curves PNG (where to write the merged plot)")
-            res = merge_results([json.loads(Path(p).read_text()) for p in args.from_json])
-            plot_curves(res, Path(args.curves))
-        else:
-            res = run_train_bench(args)
-    except ValueError as e:
-        print(f"coop-push bench: error: {e}", file=sys.stderr)
-        return 2
-    print(json.dumps(res, indent=1, default=float) if args.json else format_train_table(res))
-    return 0

@@ -20,6 +20,11 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test
+
+import coop_env
 from coop_env.config import add_env_arguments, env_kwargs_from_args
 
 
@@ -32,12 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _checks(config: dict[str, Any], cycles: int) -> list[tuple[str, Callable[[], None]]]:
-    import gymnasium as gym
-    from gymnasium.utils.env_checker import check_env
-    from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test
-
-    import coop_env
-
     class _Module:
         """``max_cycles_test`` wants a module; this one carries the configuration."""
 
@@ -71,8 +70,6 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     try:
         config = env_kwargs_from_args(args)
-        import coop_env
-
         coop_env.make_config(**config)  # configuration errors: one clear message, no checks
     except ValueError as exc:
         print(f"FAIL configuration: {exc}")

@@ -12,8 +12,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import imageio.v2 as imageio
 import numpy as np
 
+import coop_env
 from coop_env.config import add_env_arguments, env_kwargs_from_args
 
 
@@ -36,7 +38,7 @@ def _check_writer(out: Path) -> None:
         raise ValueError(f"--out must end in .gif or .mp4, got {out.name!r}")
     if suffix == ".mp4":
         try:
-            import imageio_ffmpeg  # noqa: F401
+            import imageio_ffmpeg  # noqa: F401  # imageio-ffmpeg: only for mp4, checked before rendering
         except ImportError:
             raise RuntimeError("writing .mp4 needs the imageio-ffmpeg package: "
                                "pip install 'imageio[ffmpeg]' (or write a .gif)") from None
@@ -46,10 +48,6 @@ def render_video(config: dict, out: Path, policy: str = "random", seconds: float
                  seed: int = 0, fps: float = 25.0, pressure: bool = False) -> int:
     """Simulate ``seconds`` under ``policy`` and write every ``1/fps`` s a frame to ``out``.
     Returns the number of frames written."""
-    import imageio.v2 as imageio
-
-    import coop_env
-
     _check_writer(out)
     if seconds <= 0 or fps <= 0:
         raise ValueError(f"--seconds and --fps must be positive, got {seconds}, {fps}")

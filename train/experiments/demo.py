@@ -1,4 +1,4 @@
-"""``coop-push demo``: the main job. Baseline and ablations, brief PPO, one report.
+"""The main job (``coop-push demo``): baseline and ablations, brief PPO, one report.
 
 With no arguments, on 2 CPU cores in a few minutes (the wall clock is printed and written into
 the report):
@@ -6,7 +6,7 @@ the report):
 1. evaluates the paper's planner (``baseline``) and its ablations (``pd-lp``: no neural
    adaptation; ``qp``: minimum-sum-of-squares instead of the minimax LP; ``oracle``: true friction,
    an upper bound) on the fixed evaluation seeds;
-2. trains PPO briefly (the default recipe of :class:`train.config.TrainConfig`) in the
+2. trains PPO briefly (the default recipe of :class:`train.config.settings.TrainConfig`) in the
    centralized and shared (per-agent, one policy for all fingers) modes, and a shared-mode
    residual policy on top of the planner;
 3. evaluates everything on the same seeds and writes ``runs/demo/report.md`` with the table
@@ -27,16 +27,22 @@ tenth of the default; ``--timesteps`` overrides the per-run budget.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import shutil
 import time
 from pathlib import Path
+from typing import Any
 
 from baselines.policy import POLICY_NAMES
-from coop_env.config import add_env_arguments, env_config_from_args
+from coop_env import EnvConfig
+from train.config.methods import method
 from train.config.settings import TrainConfig
+from train.learners.sb3.training import train
+from train.reports.compare import compare
+from train.reports.tables import format_table
+
+__all__ = ["BUDGETS", "DEMO_RUNS", "demo_train_config", "demo"]
 
 BUDGETS = {
     # per-run environment steps, evaluation episodes, TrainConfig changes, bootstrap replicates
@@ -46,34 +52,20 @@ BUDGETS = {
     "small": {"timesteps": 100_000, "episodes": 16, "train": {}, "bootstrap": 1000},
     "default": {"timesteps": 1_000_000, "episodes": 32, "train": {}, "bootstrap": 2000},
 }
-#: (run name, mode, residual, share of the budget)
-DEMO_RUNS = (("centralized", "centralized", False, 1.0), ("shared", "shared", False, 1.0),
-             ("shared-residual", "shared", True, 0.5))
-#: the planner policies evaluated beside PPO (all of ``baselines.policy.POLICY_NAMES``)
-ANALYTIC = POLICY_NAMES
+#: (method, share of the budget) of the PPO runs
+DEMO_RUNS = (("centralized", 1.0), ("shared", 1.0), ("shared-residual", 0.5))
 
 
-def demo_train_config(budget: str, mode: str, residual: bool, seed: int, timesteps: int,
-                      episodes: int) -> TrainConfig:
-    """The :class:`TrainConfig` of one demo run: the default recipe with the budget's changes,
-    evaluated five times on ``min(episodes, 16)`` validation episodes, checkpointed at the end."""
+def demo_train_config(budget: str, method_name: str, seed: int, timesteps: int, episodes: int) -> TrainConfig:
+    """The :class:`TrainConfig` of one demo run of ``method_name``: the default recipe with the
+    budget's changes, evaluated five times on ``min(episodes, 16)`` validation episodes,
+    checkpointed at the end."""
     b = BUDGETS[budget]
-    tc = TrainConfig.recipe("fast", mode=mode, residual=residual, seed=seed, **b["train"])
+    m = method(method_name)
+    tc = TrainConfig.recipe("fast", mode=m.mode, action=m.action, residual=m.residual, seed=seed, **b["train"])
     n = max(timesteps, tc.n_envs * tc.n_steps)
     return dataclasses.replace(tc, timesteps=n, eval_freq=max(n // 5, tc.n_envs),
                                eval_episodes=min(episodes, 16), checkpoint_freq=n)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--budget", choices=tuple(BUDGETS), default="default",
-                        help="tiny (tests, seconds), small (a tenth of the default budget), default")
-    parser.add_argument("--timesteps", type=int, default=None,
-                        help="environment steps per PPO run (overrides the budget)")
-    parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes")
-    parser.add_argument("--seed", type=int, default=0, help="training and evaluation seed")
-    parser.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
-    add_env_arguments(parser, only=("task", "preset", "f_max", "max_cycles", "force_weight"))
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def _clear_previous(run_dir: Path) -> None:
@@ -91,41 +83,38 @@ def _clear_previous(run_dir: Path) -> None:
     shutil.rmtree(run_dir)
 
 
-def run(args: argparse.Namespace) -> int:
-    from train.evaluation.protocol import format_table
-    from train.learners.sb3.training import train
-    from train.reports.compare import compare
-
+def demo(out: str | Path, cfg: EnvConfig, budget: str = "default", timesteps: int | None = None,
+         episodes: int | None = None, seed: int = 0, progress_bar: bool = True) -> dict[str, Any]:
+    """Run the main job in ``out`` (module docstring): ``budget`` of :data:`BUDGETS`, with
+    ``timesteps`` per PPO run and ``episodes`` evaluation episodes when given; returns the
+    comparison's results (and prints the table and where the report is)."""
     t0 = time.time()
-    b = dict(BUDGETS[args.budget])
-    steps = int(args.timesteps or b["timesteps"])
-    episodes = int(args.episodes or b["episodes"])
-    cfg = env_config_from_args(args)
-    out = Path(args.out)
+    b = dict(BUDGETS[budget])
+    steps = int(timesteps or b["timesteps"])
+    episodes = int(episodes or b["episodes"])
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     total = len(DEMO_RUNS) + 1
     print(f"coop-push demo: task={cfg.task} preset={cfg.preset} f_max={cfg.f_max} "
-          f"budget={args.budget} ({steps} env steps per PPO run, {episodes} evaluation episodes)",
+          f"budget={budget} ({steps} env steps per PPO run, {episodes} evaluation episodes)",
           flush=True)
     runs = []
-    for i, (name, mode, residual, share) in enumerate(DEMO_RUNS, start=1):
-        tc = demo_train_config(args.budget, mode, residual, int(args.seed), int(steps * share),
-                               episodes)
+    for i, (name, share) in enumerate(DEMO_RUNS, start=1):
+        tc = demo_train_config(budget, name, int(seed), int(steps * share), episodes)
         print(f"[{i}/{total}] training PPO {name} for {tc.timesteps} environment steps ...",
               flush=True)
         run_dir = out / "runs" / name
         _clear_previous(run_dir)
-        train(cfg, tc, run_dir, progress_bar=not args.no_progress, verbose=1,
-              name=f"demo-{name}")
+        train(cfg, tc, run_dir, progress_bar=progress_bar, verbose=1, name=f"demo-{name}")
         runs.append(run_dir)
-    print(f"[{total}/{total}] evaluating the baseline, its ablations {ANALYTIC[1:]} and the PPO "
+    print(f"[{total}/{total}] evaluating the baseline, its ablations {POLICY_NAMES[1:]} and the PPO "
           f"runs on the same {episodes} seeds; writing the report ...", flush=True)
-    notes = (f"Produced by `coop-push demo --budget {args.budget}` in "
+    notes = (f"Produced by `coop-push demo --budget {budget}` in "
              "{wall} on this machine. PPO runs are brief (one training seed each), so their "
              "numbers show what a short run reaches, not what PPO can reach; see "
              "`docs/results.md` for the longer multi-seed run.")
-    res = compare(runs, out, analytic=ANALYTIC, episodes=episodes, seed=int(args.seed),
-                  config=cfg, n_boot=b["bootstrap"], verbose=True, title="coop-push demo",
+    res = compare(runs, out, config=cfg, verbose=True, analytic=POLICY_NAMES, episodes=episodes,
+                  seed=int(seed), n_boot=b["bootstrap"], title="coop-push demo",
                   notes=notes.replace("{wall}", "WALL"))
     wall = time.time() - t0
     md = (out / "report.md").read_text().replace("WALL", f"{wall / 60:.1f} min")
@@ -136,4 +125,4 @@ def run(args: argparse.Namespace) -> int:
     print(f"IQM [95% bootstrap CI] over {episodes} evaluation episodes; "
           f"wall clock {wall / 60:.1f} min")
     print(f"report: {out / 'report.md'}")
-    return 0
+    return res

@@ -1,15 +1,15 @@
-"""``coop-push pareto``: tracking against force, the Pareto front of the learned methods.
+"""Tracking against force, the Pareto front of the learned methods (``coop-push pareto``).
 
 Sweeps the reward's force weight (``reward_weights["force"]``, the weight of ``max_i F_in / f_max``)
-for each learned method, trains every (preset, method, weight, seed) with ``coop-push train``
-(subprocesses, ``--jobs`` at a time), evaluates each run on the fixed evaluation seeds
-(:func:`train.evaluate.evaluation_seeds`, the same episodes for every method, deterministic actions,
+for each learned SB3 method, trains every (preset, method, weight, seed) with ``coop-push train``
+(subprocesses, ``n_jobs`` at a time), evaluates each run on the fixed evaluation seeds
+(:func:`train.config.seeds.evaluation_seeds`, the same episodes for every method, deterministic actions,
 the preset's default reward for the ``return`` column), and plots the RMS position error against the
 mean max normal force (the paper's objective, eq. 2) with 95 % intervals, the analytic ``baseline``
 (the planner), ``qp`` and ``oracle`` as points.
 
 Statistics: per (method, weight) the IQM over (training runs x evaluation episodes) with the
-stratified bootstrap of :func:`train.report.aggregate_matrix` (rliable's protocol, Agarwal et al.
+stratified bootstrap of :func:`train.evaluation.statistics.aggregate_matrix` (rliable's protocol, Agarwal et al.
 2021). **Dominance**: a (method, weight) dominates the planner on a preset when its IQM RMS position
 error is at or below the planner's and its IQM mean max normal force is within 5 % of the oracle's
 (:data:`FORCE_TOLERANCE`); the oracle (true friction) bounds the force the minimax LP needs for a
@@ -17,29 +17,36 @@ trajectory, so this is "the planner's tracking at the least force any split can 
 
 Resumable: a run directory whose ``config.json`` reports the asked number of steps is not trained
 again (an interrupted one is resumed), and each run's evaluation is cached in it
-(``pareto_eval.json``, keyed by the evaluation seeds and configuration). Outputs in ``--out``:
-``pareto.json``, ``pareto.png``, ``pareto.md``; run directories ``PRESET/METHOD-fW-sS``.
+(``pareto_eval.json``, keyed by the evaluation seeds and configuration). Outputs in the output directory:
+``pareto.json``, ``pareto.png``, ``pareto.md``; run directories ``PRESET/METHOD-fW-sS``
+(:func:`train.config.methods.run_name`). The grid is a :class:`ParetoGrid`.
 """
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
-import shlex
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from coop_env import EnvConfig, make_config
-from train.config.settings import METHODS
-from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds, evaluation_seeds
+from coop_env import make_config
+from coop_env.presets import PRESETS
+from train.config.methods import METHODS, method, run_name
+from train.config.seeds import evaluation_seeds
+from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds
+from train.evaluation.statistics import aggregate_matrix
+from train.learners.frameworks import policy_source
+from train.runs.checkpoint import read_meta
 
+#: the methods a Pareto front trains: the SB3 ones (``coop-push train``)
+PARETO_METHODS = tuple(n for n, m in METHODS.items() if m.framework == "sb3")
 DEFAULT_METHODS = ("centralized", "shared", "centralized-wrench", "centralized-wrench-residual")
 DEFAULT_WEIGHTS = (0.0, 0.2, 0.5, 1.0, 2.0)
 DEFAULT_PRESETS = ("pressure", "paper")
@@ -52,16 +59,14 @@ X_METRIC, Y_METRIC = "mean_max_normal", "rms_pos_err"
 #: environment flags a sweep may set for every run (the preset and force weight are swept)
 ENV_FLAGS = ("task", "f_max", "max_cycles")
 
-__all__ = ["METHODS", "DEFAULT_WEIGHTS", "FORCE_TOLERANCE", "run_dir", "jobs", "pareto",
-           "dominance", "add_arguments", "run"]
+__all__ = ["PARETO_METHODS", "DEFAULT_WEIGHTS", "FORCE_TOLERANCE", "ENV_FLAGS", "ParetoGrid", "run_dir",
+           "jobs", "pareto", "dominance", "markdown"]
 
 
 def _check(methods: list[str], weights: list[float], seeds: list[int], presets: list[str]) -> None:
-    from coop_env.presets import PRESETS
-
     for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"method must be one of {tuple(METHODS)}, got {m!r}")
+        if m not in PARETO_METHODS:
+            raise ValueError(f"method must be one of {PARETO_METHODS}, got {m!r}")
     for w in weights:
         if not (isinstance(w, (int, float)) and np.isfinite(w) and w >= 0):
             raise ValueError(f"force weight must be a finite number >= 0, got {w!r}")
@@ -75,18 +80,60 @@ def _check(methods: list[str], weights: list[float], seeds: list[int], presets: 
         raise ValueError("methods, weights, seeds and presets must not be empty")
 
 
-def run_dir(out: str | Path, preset: str, method: str, weight: float, seed: int) -> Path:
+@dataclass(frozen=True)
+class ParetoGrid:
+    """What a Pareto front trains and evaluates: every (preset, method, force weight, seed) for
+    ``timesteps`` environment steps, with ``env`` (keywords of :data:`ENV_FLAGS`) and further
+    ``train_args`` (``coop-push train`` flags) for every new run; evaluated on ``episodes``
+    episodes of the evaluation seed list ``eval_seed``, with ``n_boot`` bootstrap replicates."""
+
+    presets: tuple[str, ...] = DEFAULT_PRESETS
+    methods: tuple[str, ...] = DEFAULT_METHODS
+    weights: tuple[float, ...] = DEFAULT_WEIGHTS
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    timesteps: int = 1_000_000
+    env: dict[str, Any] = field(default_factory=dict)
+    train_args: tuple[str, ...] = ()
+    episodes: int = 32
+    eval_seed: int = 0
+    n_boot: int = 2000
+
+    def __post_init__(self) -> None:
+        weights = tuple(float(w) if isinstance(w, (int, float)) and not isinstance(w, bool) else w
+                        for w in self.weights)
+        for name, value in (("presets", tuple(self.presets)), ("methods", tuple(self.methods)),
+                            ("weights", weights), ("seeds", tuple(self.seeds)),
+                            ("train_args", tuple(self.train_args)), ("env", dict(self.env))):
+            object.__setattr__(self, name, value)
+        _check(list(self.methods), list(self.weights), list(self.seeds), list(self.presets))
+        if isinstance(self.timesteps, bool) or not isinstance(self.timesteps, (int, np.integer)) \
+                or self.timesteps < 1:
+            raise ValueError(f"timesteps must be a positive int, got {self.timesteps!r}")
+        if set(self.env) - set(ENV_FLAGS):
+            raise ValueError(f"env keys must be among {ENV_FLAGS}, got {sorted(set(self.env) - set(ENV_FLAGS))}")
+        evaluation_seeds(self.eval_seed, self.episodes)  # ValueError naming a bad seed or count
+
+    @property
+    def env_flags(self) -> list[str]:
+        """``env`` as ``coop-push train`` flags."""
+        return [x for k in ENV_FLAGS if self.env.get(k) is not None
+                for x in (f"--{k.replace('_', '-')}", str(self.env[k]))]
+
+    @property
+    def size(self) -> int:
+        return len(self.presets) * len(self.methods) * len(self.weights) * len(self.seeds)
+
+
+def run_dir(out: str | Path, preset: str, method_name: str, weight: float, seed: int) -> Path:
     """``OUT/PRESET/METHOD-fW-sS``."""
-    return Path(out) / preset / f"{method}-f{weight:g}-s{seed}"
+    return Path(out) / preset / run_name(method(method_name), seed, force_weight=weight)
 
 
 def _done_steps(d: Path) -> int | None:
     """Environment steps of a finished run in ``d`` (``None``: no run, or interrupted)."""
     if not (d / "config.json").is_file():
         return None
-    from train.learners.sb3.networks import read_run_config
-
-    meta = read_run_config(d)
+    meta = read_meta(d)
     return None if meta.get("interrupted") else int(meta.get("timesteps_done", 0))
 
 
@@ -97,17 +144,18 @@ def jobs(out: str | Path, presets: list[str], methods: list[str], weights: list[
     are skipped; a started one is resumed)."""
     todo = []
     for p in presets:
-        for m in methods:
+        for name in methods:
+            m = method(name)
             for w in weights:
                 for s in seeds:
-                    d = run_dir(out, p, m, w, s)
+                    d = run_dir(out, p, name, w, s)
                     done = _done_steps(d)
                     if done is not None and done >= timesteps:
                         continue
                     if (d / "config.json").is_file():
-                        argv = ["train", "--resume", str(d), "--timesteps", str(timesteps)]
+                        argv = [m.command, "--resume", str(d), "--timesteps", str(timesteps)]
                     else:
-                        argv = ["train", *METHODS[m], "--preset", p, *env_flags,
+                        argv = [m.command, *m.flags, "--preset", p, *env_flags,
                                 "--force-weight", f"{w:g}", "--seed", str(s),
                                 "--timesteps", str(timesteps), "--out", str(d), *train_args]
                     todo.append((d, argv + ["--no-progress", "--quiet"]))
@@ -181,71 +229,51 @@ def dominance(points: dict[str, dict[str, Any]], learned: dict[str, dict[float, 
     return out
 
 
-def pareto(out: str | Path, presets: Sequence[str] = DEFAULT_PRESETS,
-           methods: Sequence[str] = DEFAULT_METHODS, weights: Sequence[float] = DEFAULT_WEIGHTS,
-           seeds: Sequence[int] = DEFAULT_SEEDS, timesteps: int = 1_000_000, episodes: int = 32,
-           eval_seed: int = 0, n_jobs: int = 2, env: dict[str, Any] | None = None,
-           train_args: Sequence[str] = (), n_boot: int = 2000, verbose: bool = True) -> dict[str, Any]:
-    """Train what is missing, evaluate, and write ``pareto.json``, ``pareto.png``, ``pareto.md``
-    in ``out``; returns the results. ``env``: keywords of :data:`ENV_FLAGS` for every run."""
-    from train.learners.sb3.networks import load_policy
-    from train.reports.compare import aggregate_matrix
-
-    presets, methods, seeds = list(presets), list(methods), list(seeds)
-    weights = [float(w) if isinstance(w, (int, float)) and not isinstance(w, bool) else w
-               for w in weights]
-    _check(methods, weights, seeds, presets)
-    if isinstance(timesteps, bool) or not isinstance(timesteps, (int, np.integer)) or timesteps < 1:
-        raise ValueError(f"timesteps must be a positive int, got {timesteps!r}")
-    env = dict(env or {})
-    if set(env) - set(ENV_FLAGS):
-        raise ValueError(f"env keys must be among {ENV_FLAGS}, got {sorted(set(env) - set(ENV_FLAGS))}")
-    flags = []
-    for k in ENV_FLAGS:
-        if env.get(k) is not None:
-            flags += [f"--{k.replace('_', '-')}", str(env[k])]
+def pareto(out: str | Path, grid: ParetoGrid | None = None, n_jobs: int = 2, verbose: bool = True,
+           **overrides: Any) -> dict[str, Any]:
+    """Train what is missing of ``grid`` (changed by ``overrides``, e.g. ``weights=[0, 1]``),
+    ``n_jobs`` trainings at a time, evaluate, and write ``pareto.json``, ``pareto.png``,
+    ``pareto.md`` in ``out``; returns the results."""
+    g = dataclasses.replace(grid or ParetoGrid(), **overrides)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose else (lambda s: None)
     t0 = time.time()
-    todo = jobs(out, presets, methods, weights, seeds, timesteps, flags, list(train_args))
-    log(f"[pareto] {len(todo)} runs to train ({n_jobs} at a time), "
-        f"{len(presets) * len(methods) * len(weights) * len(seeds) - len(todo)} already done")
+    todo = jobs(out, list(g.presets), list(g.methods), list(g.weights), list(g.seeds), g.timesteps,
+                g.env_flags, list(g.train_args))
+    log(f"[pareto] {len(todo)} runs to train ({n_jobs} at a time), {g.size - len(todo)} already done")
     _train_all(todo, n_jobs, log)
     t_train = time.time() - t0
-    seeds_eval = evaluation_seeds(eval_seed, episodes)
-    results: dict[str, Any] = {"seeds": seeds_eval, "methods": list(methods), "weights": weights,
-                               "training_seeds": list(seeds), "timesteps": timesteps,
+    seeds_eval = evaluation_seeds(g.eval_seed, g.episodes)
+    results: dict[str, Any] = {"seeds": seeds_eval, "methods": list(g.methods), "weights": list(g.weights),
+                               "training_seeds": list(g.seeds), "timesteps": g.timesteps,
                                "force_tolerance": FORCE_TOLERANCE, "presets": {}}
-    for p in presets:
-        cfg = make_config(preset=p, **env)
+    for p in g.presets:
+        cfg = make_config(preset=p, **g.env)
         key = {"seeds": seeds_eval, "env_config": json.loads(json.dumps(cfg.to_dict()))}
         points = {}
         for name in POINTS:
             eps = _cached_eval(out / p / f"{name}_eval.json", key,
                                lambda name=name, cfg=cfg: evaluate_policy_on_seeds(
                                    name, cfg, seeds_eval, traces=False)["episodes"], log)
-            points[name] = aggregate_matrix(_scores([eps]), n_boot)
+            points[name] = aggregate_matrix(_scores([eps]), g.n_boot)
         learned: dict[str, dict[float, dict[str, Any]]] = {}
-        for m in methods:
-            for w in weights:
+        for m in g.methods:
+            for w in g.weights:
                 lists = []
-                for s in seeds:
+                for s in g.seeds:
                     d = run_dir(out, p, m, w, s)
-
-                    def factory(c: EnvConfig, n: int, core, d=d):
-                        return load_policy(d, c, n, core=core, ignore_reward=True)
-
+                    policy = policy_source(d, ignore_reward=True)
                     run_key = {**key, "timesteps_done": _done_steps(d)}  # a longer run: evaluate again
-                    lists.append(_cached_eval(d / "pareto_eval.json", run_key, lambda f=factory, cfg=cfg: (
+                    lists.append(_cached_eval(d / "pareto_eval.json", run_key, lambda f=policy, cfg=cfg: (
                         evaluate_policy_on_seeds(f, cfg, seeds_eval, traces=False)["episodes"]), log))
-                learned.setdefault(m, {})[w] = aggregate_matrix(_scores(lists), n_boot)
+                learned.setdefault(m, {})[w] = aggregate_matrix(_scores(lists), g.n_boot)
         results["presets"][p] = {"env_config": cfg.to_dict(), "points": points,
                                  "learned": {m: {f"{w:g}": a for w, a in d.items()}
                                              for m, d in learned.items()},
                                  "dominance": dominance(points, learned)}
     results["dominates_on_all_presets"] = {
-        m: all(results["presets"][p]["dominance"][m]["dominates"] for p in presets) for m in methods}
+        m: all(results["presets"][p]["dominance"][m]["dominates"] for p in g.presets) for m in g.methods}
     results["wall_clock_s"] = {"train": t_train, "total": time.time() - t0}
     with open(out / "pareto.json", "w") as f:
         json.dump(results, f, indent=1, default=float)
@@ -294,7 +322,7 @@ def markdown(results: dict[str, Any]) -> str:
 
 
 def _plot(path: Path, results: dict[str, Any]) -> None:
-    import matplotlib
+    import matplotlib  # matplotlib: only for plots
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -339,49 +367,3 @@ def _plot(path: Path, results: dict[str, Any]) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from coop_env.config import add_env_arguments
-
-    parser.add_argument("--presets", nargs="+", default=list(DEFAULT_PRESETS))
-    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=list(METHODS))
-    parser.add_argument("--weights", nargs="+", type=float, default=list(DEFAULT_WEIGHTS),
-                        help="force reward weights (>= 0)")
-    parser.add_argument("--seeds", nargs="+", type=int, default=list(DEFAULT_SEEDS), help="training seeds")
-    parser.add_argument("--timesteps", type=int, default=1_000_000, help="environment steps per run")
-    parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes")
-    parser.add_argument("--eval-seed", type=int, default=0, help="evaluation seed list index")
-    parser.add_argument("--jobs", type=int, default=2, help="trainings at a time")
-    add_env_arguments(parser, only=ENV_FLAGS)
-    parser.add_argument("--train-args", default="", metavar="ARGS",
-                        help="further `coop-push train` flags for new runs, one quoted string")
-    parser.add_argument("--bootstrap", type=int, default=2000, help="bootstrap replicates")
-    parser.add_argument("--out", default="runs/pareto", help="output directory")
-    parser.add_argument("--dry-run", action="store_true", help="list the trainings still to run")
-
-
-def run(args: argparse.Namespace) -> int:
-    from coop_env.config import env_kwargs_from_args
-
-    try:
-        env = env_kwargs_from_args(args)
-        if args.dry_run:
-            _check(args.methods, args.weights, args.seeds, args.presets)
-            flags = [x for k, v in env.items() for x in (f"--{k.replace('_', '-')}", str(v))]
-            todo = jobs(args.out, args.presets, args.methods, args.weights, args.seeds, args.timesteps,
-                        flags, shlex.split(args.train_args))
-            for _, argv in todo:
-                print("coop-push " + " ".join(shlex.quote(a) for a in argv))
-            print(f"{len(todo)} trainings to run", file=sys.stderr)
-            return 0
-        res = pareto(args.out, args.presets, args.methods, args.weights, args.seeds, args.timesteps,
-                     args.episodes, args.eval_seed, args.jobs, env, shlex.split(args.train_args),
-                     args.bootstrap)
-    except (ValueError, RuntimeError) as e:
-        print(f"coop-push pareto: error: {e}", file=sys.stderr)
-        return 2
-    print(markdown(res))
-    print(f"written: {Path(args.out) / 'pareto.md'}, pareto.json, pareto.png "
-          f"({res['wall_clock_s']['total']:.0f} s)")
-    return 0

@@ -15,7 +15,7 @@ Only then are older checkpoint directories removed. Whatever the moment of a kil
 ``config.json`` points to a complete checkpoint directory: the new one after step 3, the
 previous one (not yet removed) before. :func:`latest` is what loaders use.
 
-For SB3 users the files listed in ``top_level`` (``model.zip``, ``normalization.npz``, ...) are
+The files listed in ``top_level`` (SB3's ``model.zip``, ``normalization.npz``, ...) are
 also hard-linked (copied where links are not supported) into the run directory itself, between
 steps 2 and 3; these convenience copies are not read by our loaders. Run directories written
 before this layout (no ``"checkpoint"`` entry) load from their top-level files.
@@ -23,7 +23,6 @@ before this layout (no ``"checkpoint"`` entry) load from their top-level files.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import shutil
@@ -186,14 +185,3 @@ def install(src_checkpoint: str | Path, run_dir: str | Path, top_level: tuple[st
 
     return commit(run_dir, write, meta, int(meta.get("checkpoint_step", meta.get("timesteps_done", 0))),
                   top_level=top_level)
-
-
-def append_csv_row(path: str | Path, row: dict[str, Any]) -> None:
-    """Append ``row`` to the CSV log ``path`` of a run (the header first when the file is new)."""
-    path = Path(path)
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)

@@ -1,0 +1,2 @@
+"""PPO with RLlib (Ray) on the PettingZoo env: ``algorithm`` (env, seeding, ``PPOConfig``),
+``cluster`` (the Ray connection), ``training`` and ``loading``."""

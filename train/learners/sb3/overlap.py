@@ -28,6 +28,14 @@ import traceback
 from typing import Any
 
 import numpy as np
+import torch as th
+from stable_baselines3.common.utils import set_random_seed
+
+from coop_env import EnvConfig, make_config
+from train.config.settings import TrainConfig
+from train.learners.process import training_threads
+from train.learners.sb3.networks import build_sb3_policy
+from train.learners.sb3.venvs import build_training_venv, normalization_state, set_normalization_state
 
 __all__ = ["RolloutWorker"]
 
@@ -44,7 +52,8 @@ class RolloutWorker:
     returns it (a dict of arrays, see :func:`_collect`). One request may be pending at a time.
     """
 
-    def __init__(self, env_cfg, tc, seed: int, init_stats: dict[str, Any] | None = None) -> None:
+    def __init__(self, env_cfg: EnvConfig, tc: TrainConfig, seed: int,
+                 init_stats: dict[str, Any] | None = None) -> None:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         spec = {"env_config": env_cfg.to_dict(), "training": tc.to_dict(), "seed": int(seed),
@@ -113,34 +122,9 @@ class RolloutWorker:
 def _worker_main(conn, spec: dict[str, Any]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the learner handles Ctrl-C and stops us
     try:
-        import numba
-        import torch as th
-        from stable_baselines3.common.utils import set_random_seed
-
-        from coop_env import make_config
-        from train.config.settings import TrainConfig
-        from train.learners.sb3.networks import build_sb3_policy
-        from train.learners.sb3.training import build_training_venv, set_normalization_state
-
         tc = TrainConfig.from_dict(spec["training"])
-        th.set_num_threads(tc.torch_threads)
-        numba.set_num_threads(min(tc.sim_threads, numba.config.NUMBA_NUM_THREADS))
-        set_random_seed(spec["seed"])
-        venv0, venv = build_training_venv(make_config(**spec["env_config"]), tc, spec["seed"])
-        if spec["init_stats"] is not None:
-            set_normalization_state(venv, spec["init_stats"])
-        policy = build_sb3_policy(tc.mode, venv.observation_space, venv.action_space,
-                                  list(tc.net_arch), tc.activation, tc.log_std, venv0.obs_dim)
-        policy.set_training_mode(False)
-        state = {"obs": venv.reset(), "starts": np.ones(venv.num_envs, dtype=bool)}
-        conn.send(("ready", None))
-        while True:
-            kind, payload = conn.recv()
-            if kind == "stop":
-                break
-            weights, n_steps = payload
-            policy.load_state_dict({k: th.from_numpy(v) for k, v in weights.items()})
-            conn.send(("rollout", _collect(policy, venv, state, n_steps)))
+        with training_threads(tc.torch_threads, tc.sim_threads):
+            _serve(conn, tc, spec)
     except (EOFError, KeyboardInterrupt):
         pass
     except BaseException:
@@ -152,13 +136,28 @@ def _worker_main(conn, spec: dict[str, Any]) -> None:
         conn.close()
 
 
+def _serve(conn, tc: TrainConfig, spec: dict[str, Any]) -> None:
+    """Build the worker's VecEnv and policy, say ready, then collect a rollout per request."""
+    set_random_seed(spec["seed"])
+    venv0, venv = build_training_venv(make_config(**spec["env_config"]), tc, spec["seed"])
+    if spec["init_stats"] is not None:
+        set_normalization_state(venv, spec["init_stats"])
+    policy = build_sb3_policy(tc, venv0.layout)
+    policy.set_training_mode(False)
+    state = {"obs": venv.reset(), "starts": np.ones(venv.num_envs, dtype=bool)}
+    conn.send(("ready", None))
+    while True:
+        kind, payload = conn.recv()
+        if kind == "stop":
+            break
+        weights, n_steps = payload
+        policy.load_state_dict({k: th.from_numpy(v) for k, v in weights.items()})
+        conn.send(("rollout", _collect(policy, venv, state, n_steps)))
+
+
 def _collect(policy, venv, state: dict[str, Any], n_steps: int) -> dict[str, Any]:
     """One rollout as SB3's ``collect_rollouts`` steps it (sampled actions stored unclipped, the
     env stepped with the clipped ones), without the values: the learner computes those."""
-    import torch as th
-
-    from train.learners.sb3.training import normalization_state
-
     t0 = time.perf_counter()
     M = venv.num_envs
     low, high = venv.action_space.low, venv.action_space.high

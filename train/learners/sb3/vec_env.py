@@ -1,19 +1,8 @@
-"""Stable-Baselines3 ``VecEnv`` adapters over the batched core :class:`coop_env.CoopPushCore`.
+"""Stable-Baselines3 ``VecEnv`` adapter over the batched core :class:`coop_env.CoopPushCore`.
 
 One core with ``M`` environments is stepped at once (no ``M`` separate env objects, no
-SuperSuit); its ``M x N`` agents are laid out on SB3 "slots" according to ``mode``:
-
-- ``shared``: ``M * N`` slots, slot ``k`` = env ``k // N``, agent ``k % N``; slot observation the
-  agent's own observation ``(obs_dim(N),)`` (``coop_env.layout``; the agent one-hot is part of it);
-  slot action ``(2,)``.
-- ``centralized``: ``M`` slots; all agents' observations concatenated ``(N obs_dim(N),)``; action
-  ``(2 N,)`` = agent 0's ``(a_n, a_t)``, then agent 1's, ...
-- ``ctde``: ``M * N`` slots as ``shared``; slot observation ``[own observation (obs_dim(N)),
-  global state core.state() (state_dim(N))]``; slot action ``(2,)``.
-
-In ``ctde`` mode the actor only reads the first ``obs_dim(N)`` entries of the slot observation (see
-:class:`train.policies.CTDEPolicy`); the critic reads all of it (MAPPO-style centralized
-value function, decentralised execution).
+SuperSuit); its ``M x N`` agents are laid out on SB3 "slots" by the mode's
+:class:`train.learners.sb3.layout.SlotLayout` (``shared``, ``centralized``, ``ctde``).
 
 Rewards: the team reward (paper eq. 2 tracking plus force objective, see ``coop_env.core``) is
 given to every slot of an environment.
@@ -23,7 +12,7 @@ Episodes and SB3's episode bookkeeping: each slot is its own "episode stream". I
 ``VecMonitor``'s ``ep_rew_mean`` / ``ep_len_mean`` and ``evaluate_policy``'s mean reward are the
 team's mean episode return and length (each environment counted N times; the mean is unchanged).
 ``evaluate_policy(n_eval_episodes=k)`` counts slot-episodes: ``k`` slot-episodes are
-``k / N`` environment episodes. Use :mod:`train.evaluate` for the evaluation protocol.
+``k / N`` environment episodes. Use :mod:`train.evaluation.protocol` for the evaluation protocol.
 
 Auto-reset follows SB3: when an environment ends, its slots report ``done=True``, the info holds
 ``"terminal_observation"`` (the last observation of the finished episode) and
@@ -33,7 +22,7 @@ terminated (failure); the returned observation is the first one of the next epis
 Seeding: ``seed(s)`` (or the ``seed`` argument) takes effect at the next ``reset()``, which
 reseeds the core (environment ``i`` uses ``SeedSequence(s).spawn(M)[i]``). With
 ``fixed_seed=True`` every ``reset()`` reseeds with the same seed, so an evaluation env replays the
-same held-out episodes at each evaluation (used by ``EvalCallback`` in :mod:`train.ppo`).
+same held-out episodes at each evaluation (evaluation envs).
 
 Residual (``residual=True``): the applied action is ``clip(a_baseline + residual_scale * a, -1,
 1)``, where ``a_baseline`` comes from ``baselines.policy.make_policy("baseline", cfg, M)``
@@ -52,20 +41,22 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.util import obs_space_info
 
+from baselines.policy import make_policy
 from coop_env import CoopPushCore, EnvConfig, make_config
-from coop_env.layout import agent_names, obs_dim, state_dim
-from train.config.settings import MODES
+from coop_env.layout import agent_names
+from train.config.settings import DEFAULT_RESIDUAL_SCALE
+from train.learners.sb3.layout import SlotLayout
 
-__all__ = ["MODES", "CoopPushVecEnv", "check_vecenv", "make_baseline_policy"]
+__all__ = ["CoopPushVecEnv", "check_vecenv", "make_baseline_policy"]
 
 
 def make_baseline_policy(cfg: EnvConfig, num_envs: int, core: CoopPushCore | None = None):
-    """The paper's planner as a batched policy (``baselines.policy.make_policy("baseline")``)."""
-    from baselines.policy import make_policy  # baselines sits below train; imported lazily
-
+    """The paper's planner as a batched policy (``baselines.policy.make_policy("baseline")``),
+    the base of the residual methods."""
     return make_policy("baseline", cfg, num_envs, core=core)
 
 
@@ -85,16 +76,18 @@ class CoopPushVecEnv(VecEnv):
             the residual's base instead of the default baseline (for tests).
     """
 
+    #: what a slot's action is (the layout's ``action``): finger actions here, the wrench in
+    #: :class:`train.learners.sb3.wrench.WrenchVecEnv`
+    action = "finger"
+
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "shared",
-                 residual: bool = False, residual_scale: float = 0.5, seed: int | None = None,
-                 fixed_seed: bool = False, baseline_policy: Any = None, stagger: bool = False,
-                 **kwargs: Any):
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+                 residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
+                 seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
+                 stagger: bool = False, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if config is not None and kwargs:
-            raise ValueError("give either config or configuration keywords, not both")
+            raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
         if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
             raise ValueError(f"residual_scale must be a positive number, got {residual_scale!r}")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
@@ -102,27 +95,19 @@ class CoopPushVecEnv(VecEnv):
             raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
         cfg = config if config is not None else make_config(**kwargs)
         if cfg.action_mode != "normalized":
-            raise ValueError("the SB3 adapter needs action_mode='normalized' (actions in [-1, 1])")
+            raise ValueError(f"the SB3 adapter needs action_mode='normalized' (actions in [-1, 1]), got "
+                             f"action_mode={cfg.action_mode!r}")
+        self.layout = layout = SlotLayout(mode, cfg.n_fingers, self.action)
         self.cfg = cfg
         self.mode = mode
         self.core = CoopPushCore(int(num_envs), config=cfg)
         self.n_sim_envs = M = int(num_envs)
-        self.n_agents = N = cfg.n_fingers
-        self.agents = agent_names(N)
-        self.obs_dim = obs_dim(N)
-        self.state_dim = state_dim(N)
+        self.n_agents = cfg.n_fingers
+        self.agents = agent_names(self.n_agents)
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
         self.render_mode = None
-        if mode == "centralized":
-            n_slots, odim, adim = M, N * self.obs_dim, 2 * N
-        elif mode == "shared":
-            n_slots, odim, adim = M * N, self.obs_dim, 2
-        else:
-            n_slots, odim, adim = M * N, self.obs_dim + self.state_dim, 2
-        self.slots_per_env = n_slots // M
-        obs_space = spaces.Box(-np.inf, np.inf, shape=(odim,), dtype=np.float32)
-        act_space = spaces.Box(-1.0, 1.0, shape=(adim,), dtype=np.float32)
+        self.slots_per_env = layout.slots_per_env
         self._slot_attrs: dict[str, list[Any]] = {}
         self._seed = None if seed is None else int(seed)
         self.fixed_seed = bool(fixed_seed)
@@ -133,39 +118,20 @@ class CoopPushVecEnv(VecEnv):
         if self.residual and self.base_policy is None:
             self.base_policy = make_baseline_policy(cfg, M, core=self.core)
         self._obs = self.core.observations()
-        super().__init__(n_slots, obs_space, act_space)
+        super().__init__(M * layout.slots_per_env, layout.observation_space, layout.action_space)
 
     # ------------------------------------------------------------------ layout
     def slot_env(self, slot: int) -> int:
         """Index of the simulated environment behind ``slot``."""
-        return int(slot) // self.slots_per_env
+        return self.layout.slot_env(slot)
 
     def slot_agent(self, slot: int) -> int | None:
         """Agent index behind ``slot`` (``None`` in centralized mode: all agents)."""
-        return None if self.mode == "centralized" else int(slot) % self.n_agents
-
-    def to_slots(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
-        """Core observations (M, N, obs_dim(N)) (and ``state`` (M, state_dim(N))) -> slot observations."""
-        M = obs.shape[0]
-        if self.mode == "centralized":
-            return np.ascontiguousarray(obs.reshape(M, -1), dtype=np.float32)
-        if self.mode == "shared":
-            return np.ascontiguousarray(obs.reshape(M * self.n_agents, -1), dtype=np.float32)
-        if state is None:
-            raise ValueError("ctde slot observations need the global state")
-        N = self.n_agents
-        out = np.empty((M, N, self.obs_dim + self.state_dim), dtype=np.float32)
-        out[:, :, : self.obs_dim] = obs
-        out[:, :, self.obs_dim:] = state[:, None, :]
-        return out.reshape(M * N, -1)
-
-    def to_core_actions(self, actions: np.ndarray) -> np.ndarray:
-        """Slot actions -> core actions (M, N, 2)."""
-        return np.asarray(actions, dtype=float).reshape(self.n_sim_envs, self.n_agents, 2)
+        return self.layout.slot_agent(slot)
 
     def _slot_obs(self) -> np.ndarray:
-        state = self.core.state() if self.mode == "ctde" else None
-        return self.to_slots(self._obs, state)
+        state = self.core.state() if self.layout.needs_state else None
+        return self.layout.slot_observations(self._obs, state)
 
     # ------------------------------------------------------------------ VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -199,7 +165,7 @@ class CoopPushVecEnv(VecEnv):
 
     def applied_actions(self, actions: np.ndarray) -> np.ndarray:
         """Core actions (M, N, 2) actually applied for slot ``actions`` (adds the residual base)."""
-        a = self.to_core_actions(actions)
+        a = self.layout.core_actions(actions, self.n_sim_envs)
         if self.residual:
             base = np.asarray(self.base_policy.act_batch(self._obs, self.core.state()), dtype=float)
             a = np.clip(base + self.residual_scale * np.clip(a, -1.0, 1.0), -1.0, 1.0)
@@ -221,9 +187,9 @@ class CoopPushVecEnv(VecEnv):
         dones = np.repeat(done_env, spe)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done_env.any():  # the core's autoreset; here only its results turned into SB3's infos
-            obs, final = self.core.reset_done(obs, final_state=self.mode == "ctde")
+            obs, final = self.core.reset_done(obs, final_state=self.layout.needs_state)
             ids = final["reset_ids"]
-            last = self.to_slots(final["final_obs"], final.get("final_state"))
+            last = self.layout.slot_observations(final["final_obs"], final.get("final_state"))
             for r, j in enumerate(ids):
                 trunc = bool(truncated[j] and not terminated[j])
                 for s in range(spe):
@@ -305,9 +271,6 @@ def check_vecenv(venv: VecEnv, n_steps: int = 20) -> None:
     (through SB3's ``VecCheckNan``); ``get_attr('render_mode')`` and ``env_is_wrapped`` answer
     per env. Raises ``AssertionError`` with the failing check.
     """
-    from stable_baselines3.common.vec_env import VecCheckNan
-    from stable_baselines3.common.vec_env.util import obs_space_info
-
     obs_space, act_space = venv.observation_space, venv.action_space
     assert isinstance(obs_space, spaces.Box), "observation space must be a Box"
     assert isinstance(act_space, spaces.Box), "action space must be a Box"

@@ -23,10 +23,10 @@ part cannot spend force on internal squeezing. An unreachable wrench gets the cl
 (:func:`coop_env.layout.forces_to_actions`), which the core inverts exactly (``core.forces`` after
 the step equals the LP forces to rounding; the same as ``core.step_forces``).
 
-Entry points: :class:`WrenchMap` (wrench actions -> finger forces / env actions, usable on its own),
-:class:`WrenchVecEnv` (the SB3 VecEnv, a :class:`train.sb3_vec.CoopPushVecEnv` with a 3-dimensional
-action space), :class:`WrenchTrainedPolicy` (a trained run as a batched policy), and the dispatchers
-:func:`vec_env_class`, :func:`make_trained_policy`, :func:`action_dim` used by training and loading.
+Entry points: :class:`WrenchMap` (wrench actions -> finger forces / env actions, usable on its own)
+and :class:`WrenchVecEnv` (the SB3 VecEnv, a :class:`train.learners.sb3.vec_env.CoopPushVecEnv` whose
+slot action is the wrench); a trained run acts through the same map
+(:class:`train.learners.sb3.trained.WrenchTrainedPolicy`).
 """
 
 from __future__ import annotations
@@ -34,46 +34,19 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
+from baselines.coordination import minimax_distribution
+from baselines.policy import make_policy
 from coop_env import CoopPushCore, EnvConfig, make_config
 from coop_env.layout import forces_to_actions
-from train.config.settings import ACTIONS
-from train.learners.sb3.networks import TrainedPolicy, slot_observations
+from train.config.settings import DEFAULT_RESIDUAL_SCALE
+from train.learners.sb3.layout import WRENCH_DIM
 from train.learners.sb3.vec_env import CoopPushVecEnv
 
 #: reference acceleration a_ref (m/s^2) of the wrench scale u_ref = m a_ref (standard gravity)
 WRENCH_ACCEL = 9.81
-WRENCH_DIM = 3
 
-__all__ = ["ACTIONS", "WRENCH_ACCEL", "wrench_scale", "WrenchMap", "WrenchVecEnv",
-           "WrenchTrainedPolicy", "action_of", "action_dim", "vec_env_class", "make_trained_policy"]
-
-
-def _get(tc: Any, key: str, default: Any = None) -> Any:
-    """A training-config entry from a dict or a dataclass (``TrainConfig``)."""
-    if isinstance(tc, dict):
-        return tc.get(key, default)
-    return getattr(tc, key, default)
-
-
-def action_of(tc: Any) -> str:
-    """The ``action`` of a training config (a run written before it existed: ``"finger"``);
-    ``ValueError`` for an unknown value or ``"wrench"`` outside ``mode="centralized"``."""
-    action = _get(tc, "action", None) or "finger"
-    if action not in ACTIONS:
-        raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
-    if action == "wrench" and _get(tc, "mode") != "centralized":
-        raise ValueError(f"action='wrench' needs mode='centralized' (one policy outputs the object's "
-                         f"wrench), got mode={_get(tc, 'mode')!r}")
-    return action
-
-
-def action_dim(tc: Any, n_fingers: int) -> int:
-    """Per-slot action size of a run: 3 (wrench), ``2 N`` (centralized) or 2 (per agent)."""
-    if action_of(tc) == "wrench":
-        return WRENCH_DIM
-    return 2 * n_fingers if _get(tc, "mode") == "centralized" else 2
+__all__ = ["WRENCH_ACCEL", "wrench_scale", "check_wrench_config", "WrenchMap", "WrenchVecEnv"]
 
 
 def wrench_scale(config: EnvConfig) -> np.ndarray:
@@ -84,7 +57,9 @@ def wrench_scale(config: EnvConfig) -> np.ndarray:
     return np.array([f, f, f * np.sqrt(inertia / m)])
 
 
-def _check_config(config: EnvConfig | dict | None) -> EnvConfig:
+def check_wrench_config(config: EnvConfig | dict | None) -> EnvConfig:
+    """The env config of a wrench method (``None``: the defaults; a dict: keywords), which must
+    have ``action_mode="normalized"`` (``ValueError`` otherwise)."""
     if config is None:
         config = make_config()
     elif isinstance(config, dict):
@@ -107,8 +82,9 @@ class WrenchMap:
     """
 
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, residual: bool = False,
-                 residual_scale: float = 0.5, planner: Any = None, core: CoopPushCore | None = None):
-        self.cfg = cfg = _check_config(config)
+                 residual_scale: float = DEFAULT_RESIDUAL_SCALE, planner: Any = None,
+                 core: CoopPushCore | None = None):
+        self.cfg = cfg = check_wrench_config(config)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
@@ -121,8 +97,6 @@ class WrenchMap:
         self.mu_f, self.f_max = float(cfg.mu_f), cfg.f_max
         self.planner = planner
         if self.residual and self.planner is None:
-            from baselines.policy import make_policy
-
             self.planner = make_policy("baseline", cfg, self.num_envs, core=core)
         self.last_wrench = np.zeros((self.num_envs, WRENCH_DIM))
         self.last_result: Any = None
@@ -145,8 +119,6 @@ class WrenchMap:
 
     def forces(self, actions: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Finger forces (B, N, 2) ``(F_n, F_t)``: the minimax split (eq. 37) of the wrench."""
-        from baselines.coordination import minimax_distribution
-
         u = self.body_wrench(actions, state)
         finite = np.all(np.isfinite(u), axis=1)
         if not finite.all():  # a diverged planner state: push with zero force (the episode ends)
@@ -165,63 +137,24 @@ class WrenchMap:
 
 
 class WrenchVecEnv(CoopPushVecEnv):
-    """:class:`train.sb3_vec.CoopPushVecEnv` in centralized mode whose action (3,) is the wrench of
-    :class:`WrenchMap` (same constructor; ``mode`` must be ``"centralized"``)."""
+    """:class:`train.learners.sb3.vec_env.CoopPushVecEnv` in centralized mode whose action (3,) is
+    the wrench of :class:`WrenchMap` (same constructor; ``mode`` must be ``"centralized"``)."""
+
+    action = "wrench"
 
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "centralized",
-                 residual: bool = False, residual_scale: float = 0.5, seed: int | None = None,
-                 fixed_seed: bool = False, baseline_policy: Any = None, stagger: bool = False,
-                 **kwargs: Any):
-        action_of({"mode": mode, "action": "wrench"})
+                 residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
+                 seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
+                 stagger: bool = False, **kwargs: Any):
         if config is not None and kwargs:
             raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
-        cfg = _check_config(config if config is not None else make_config(**kwargs))
+        cfg = check_wrench_config(config if config is not None else make_config(**kwargs))
         super().__init__(num_envs, config=cfg, mode=mode, residual=residual,
                          residual_scale=residual_scale, seed=seed, fixed_seed=fixed_seed,
                          baseline_policy=baseline_policy, stagger=stagger)
         self.wrench_map = WrenchMap(cfg, self.n_sim_envs, residual, residual_scale,
                                     planner=self.base_policy)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(WRENCH_DIM,), dtype=np.float32)
 
     def applied_actions(self, actions: np.ndarray) -> np.ndarray:
         """Core actions (M, N, 2) of the wrench actions (M, 3) (the minimax split, eq. 37)."""
         return self.wrench_map.actions(np.asarray(actions, dtype=float), self.core.state())
-
-
-class WrenchTrainedPolicy(TrainedPolicy):
-    """A trained wrench run as a batched policy (``act_batch(obs, state) -> actions (B, N, 2)``);
-    the arguments of :class:`train.policies.TrainedPolicy` (``mode`` must be ``"centralized"``)."""
-
-    def __init__(self, net: Any, mode: str, config: EnvConfig, num_envs: int = 1,
-                 obs_norm: dict[str, Any] | None = None, residual: bool = False,
-                 residual_scale: float = 0.5, core: CoopPushCore | None = None,
-                 base_policy: Any = None, name: str = "learned"):
-        action_of({"mode": mode, "action": "wrench"})
-        super().__init__(net, mode, _check_config(config), num_envs, obs_norm, residual,
-                         residual_scale, core=core, base_policy=base_policy, name=name)
-        self.wrench_map = WrenchMap(self.config, self.num_envs, residual, residual_scale,
-                                    planner=self.base_policy)
-
-    def act_batch(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        import torch as th
-
-        obs = np.asarray(obs, dtype=np.float32)
-        state = np.asarray(state, dtype=float)
-        x = self.normalise(slot_observations(self.mode, obs, state.astype(np.float32)))
-        with th.no_grad():
-            a = self.net._predict(th.as_tensor(x), deterministic=True).cpu().numpy()
-        return self.wrench_map.actions(a.reshape(obs.shape[0], WRENCH_DIM), state)
-
-
-def vec_env_class(tc: Any) -> type[CoopPushVecEnv]:
-    """The training VecEnv class of a training config (same constructor keywords)."""
-    return WrenchVecEnv if action_of(tc) == "wrench" else CoopPushVecEnv
-
-
-def make_trained_policy(net: Any, tc: Any, config: EnvConfig, num_envs: int = 1,
-                        obs_norm: dict[str, Any] | None = None, core: CoopPushCore | None = None,
-                        base_policy: Any = None, name: str = "learned") -> TrainedPolicy:
-    """The batched policy of a network trained with config ``tc`` (dict or ``TrainConfig``)."""
-    cls = WrenchTrainedPolicy if action_of(tc) == "wrench" else TrainedPolicy
-    return cls(net, _get(tc, "mode"), config, num_envs, obs_norm, bool(_get(tc, "residual", False)),
-               float(_get(tc, "residual_scale", 0.5)), core=core, base_policy=base_policy, name=name)

@@ -1,0 +1,103 @@
+"""``coop-push evaluate``: analytic policies and run directories on the fixed evaluation seeds, one
+protocol for all (:mod:`train.evaluation.protocol`), on the ``id`` or held-out (``ood``) split or both
+with the generalisation gap."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from baselines.policy import POLICY_NAMES
+from coop_env import EnvConfig
+from coop_env.config import add_env_arguments, env_config_from_args
+from train.config.seeds import evaluation_seeds
+from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds
+from train.evaluation.splits import SPLITS, split_options
+from train.evaluation.statistics import aggregate, generalisation_gap
+from train.learners.frameworks import policy_source
+from train.reports.tables import format_gap_table, format_table
+from train.runs.checkpoint import read_meta
+
+__all__ = ["add_arguments", "run"]
+
+
+def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
+    """The per-episode rows as a CSV file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", nargs="+", default=["baseline"],
+                        help="baseline, pd-lp, oracle, qp, or a training run directory (several "
+                             "allowed)")
+    parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
+    add_env_arguments(parser)
+    parser.add_argument("--split", choices=SPLITS, default="id",
+                        help="id: the preset's friction draws; ood: held-out friction outside the "
+                             "training ranges; both: the two and the generalisation gap")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--csv", default=None, metavar="FILE", help="write per-episode metrics")
+
+
+def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
+    """The env config: the defaults changed by the env flags given; when a run directory is
+    evaluated, that run's own config with only the flags given changed."""
+    runs = [p for p in policies if p not in POLICY_NAMES]
+    base = dict(read_meta(runs[0])["env_config"]) if runs else None
+    return env_config_from_args(args, base=base)
+
+
+def run(args: argparse.Namespace) -> int:
+    splits = ("id", "ood") if args.split == "both" else (args.split,)
+    try:
+        cfg = _cfg_for(args.policy, args)
+        seeds = evaluation_seeds(args.seed, args.episodes)
+        by_split: dict[str, dict[str, Any]] = {sp: {} for sp in splits}
+        rows = []
+        for sp in splits:
+            opts = split_options(sp, cfg, seeds)
+            for p in args.policy:
+                name = Path(p).name if p not in POLICY_NAMES else p
+                print(f"evaluating {name} on {len(seeds)} episodes ({sp} split) ...", file=sys.stderr,
+                      flush=True)
+                eps = evaluate_policy_on_seeds(policy_source(p), cfg, seeds, traces=False,
+                                               options=opts)["episodes"]
+                by_split[sp][name] = aggregate(eps)
+                rows += [{"policy": name, "split": sp, **e} for e in eps]
+    except ValueError as e:
+        print(f"coop-push evaluate: error: {e}", file=sys.stderr)
+        return 2
+    results = by_split[splits[0]]
+    gaps = ({n: generalisation_gap(by_split["id"][n], by_split["ood"][n]) for n in by_split["id"]}
+            if len(splits) == 2 else {})
+    if args.csv:
+        write_csv(args.csv, rows)
+    if args.json:
+        print(json.dumps({"env_config": cfg.to_dict(), "seeds": seeds, "split": args.split,
+                          "results": results, "splits": by_split, "generalisation_gap": gaps,
+                          "episodes": rows}, indent=2))
+    else:
+        for sp in splits:
+            print(f"task={cfg.task} preset={cfg.preset} f_max={cfg.f_max} episodes={len(seeds)} "
+                  f"seed={args.seed} split={sp}  (IQM [95% bootstrap CI]; success: mean)")
+            print(format_table(by_split[sp], markdown=False) + "\n")
+        if gaps:
+            print("generalisation gap (id -> ood (ood - id); IQM, success: mean):")
+            print(format_gap_table(gaps, markdown=False) + "\n")
+        keys = METRICS
+        print("per episode:")
+        print("  ".join(["policy", "split", "seed"] + list(keys)))
+        for r in rows:
+            print("  ".join([str(r["policy"]), r["split"], str(r.get("seed", ""))]
+                            + [f"{float(r[k]):.4g}" for k in keys]))
+    return 0

@@ -1,0 +1,126 @@
+"""A trained SB3 network as a batched policy: ``reset(env_ids)``, ``act_batch(obs, state)``, ``act``.
+
+Deterministic actions (the Gaussian mean, clipped to [-1, 1]), on the observations normalised with
+the run's statistics, packed into slots by the run's :class:`train.learners.sb3.layout.SlotLayout`.
+:class:`TrainedPolicy` acts with finger actions (plus the planner's action in residual mode);
+:class:`WrenchTrainedPolicy` turns the network's wrench into finger actions through the minimax LP
+(:class:`train.learners.sb3.wrench.WrenchMap`). :func:`make_trained_policy` picks the class from the
+training settings (the periodic evaluation during training and the loading of a run use it).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from coop_env import CoopPushCore, EnvConfig
+from coop_env.layout import agent_names
+from train.config.methods import method_of
+from train.config.settings import DEFAULT_RESIDUAL_SCALE, TrainConfig
+from train.learners.sb3.layout import WRENCH_DIM, SlotLayout
+from train.learners.sb3.vec_env import make_baseline_policy
+from train.learners.sb3.wrench import WrenchMap, check_wrench_config
+
+__all__ = ["TrainedPolicy", "WrenchTrainedPolicy", "make_trained_policy"]
+
+
+class TrainedPolicy:
+    """A learned policy as a batched policy (``act_batch(obs, state) -> actions (B, N, 2)``).
+
+    Arguments: the SB3 policy network, ``mode``, the env config, the batch size, observation-
+    normalisation statistics (``obs_mean``, ``obs_var``, ``clip_obs``, ``epsilon``; ``None`` for
+    no normalisation), residual settings, and (for residual) the core the base policy may read or
+    the base policy itself.
+    """
+
+    action = "finger"
+
+    def __init__(self, net: ActorCriticPolicy, mode: str, config: EnvConfig, num_envs: int = 1,
+                 obs_norm: dict[str, Any] | None = None, residual: bool = False,
+                 residual_scale: float = DEFAULT_RESIDUAL_SCALE, core: CoopPushCore | None = None,
+                 base_policy: Any = None, name: str = "learned"):
+        self.net = net
+        self.mode = mode
+        self.config = config
+        self.layout = SlotLayout(mode, config.n_fingers, self.action)
+        self.num_envs = int(num_envs)
+        self.n_agents = config.n_fingers
+        self.agents = agent_names(self.n_agents)
+        self.obs_norm = obs_norm
+        self.residual = bool(residual)
+        self.residual_scale = float(residual_scale)
+        self.name = name
+        self.base_policy = base_policy
+        if self.residual and self.base_policy is None:
+            self.base_policy = make_baseline_policy(config, self.num_envs, core=core)
+
+    def reset(self, env_ids: Any = None) -> None:
+        if self.base_policy is not None:
+            self.base_policy.reset(env_ids)
+
+    def normalise(self, x: np.ndarray) -> np.ndarray:
+        if self.obs_norm is None:
+            return x
+        n = self.obs_norm
+        return np.clip((x - n["obs_mean"]) / np.sqrt(n["obs_var"] + n["epsilon"]),
+                       -n["clip_obs"], n["clip_obs"]).astype(np.float32)
+
+    def network_actions(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The network's deterministic slot actions for observations (B, N, obs_dim) and states."""
+        x = self.normalise(self.layout.slot_observations(obs, state.astype(np.float32)))
+        with th.no_grad():
+            return self.net._predict(th.as_tensor(x), deterministic=True).cpu().numpy()
+
+    def act_batch(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Deterministic actions (B, N, 2) for observations (B, N, 18 + N) and states (B, S)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        state = np.asarray(state, dtype=np.float32)
+        B, N = obs.shape[:2]
+        a = np.clip(self.network_actions(obs, state), -1.0, 1.0).reshape(B, N, 2).astype(float)
+        if self.residual:
+            base = np.asarray(self.base_policy.act_batch(obs, state), dtype=float)
+            a = np.clip(base + self.residual_scale * a, -1.0, 1.0)
+        return a
+
+    def act(self, observations: dict[str, np.ndarray], state: np.ndarray) -> dict[str, np.ndarray]:
+        """Single environment: ``{agent: obs}`` and state (S,) -> ``{agent: action (2,)}``."""
+        obs = np.stack([observations[a] for a in self.agents])[None]
+        acts = self.act_batch(obs, np.asarray(state)[None])[0]
+        return {a: acts[i] for i, a in enumerate(self.agents)}
+
+
+class WrenchTrainedPolicy(TrainedPolicy):
+    """A trained wrench run as a batched policy (``act_batch(obs, state) -> actions (B, N, 2)``);
+    the arguments of :class:`TrainedPolicy` (``mode`` must be ``"centralized"``)."""
+
+    action = "wrench"
+
+    def __init__(self, net: Any, mode: str, config: EnvConfig, num_envs: int = 1,
+                 obs_norm: dict[str, Any] | None = None, residual: bool = False,
+                 residual_scale: float = DEFAULT_RESIDUAL_SCALE, core: CoopPushCore | None = None,
+                 base_policy: Any = None, name: str = "learned"):
+        super().__init__(net, mode, check_wrench_config(config), num_envs, obs_norm, residual,
+                         residual_scale, core=core, base_policy=base_policy, name=name)
+        self.wrench_map = WrenchMap(self.config, self.num_envs, residual, residual_scale,
+                                    planner=self.base_policy)
+
+    def act_batch(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        state = np.asarray(state, dtype=float)
+        a = self.network_actions(obs, state)
+        return self.wrench_map.actions(a.reshape(obs.shape[0], WRENCH_DIM), state)
+
+
+def make_trained_policy(net: Any, tc: TrainConfig | dict[str, Any], config: EnvConfig, num_envs: int = 1,
+                        obs_norm: dict[str, Any] | None = None, core: CoopPushCore | None = None,
+                        base_policy: Any = None, name: str = "learned") -> TrainedPolicy:
+    """The batched policy of a network trained with settings ``tc`` (a ``TrainConfig`` or its
+    ``config.json`` dict, also of an earlier version)."""
+    m = method_of(tc)
+    cls = WrenchTrainedPolicy if m.action == "wrench" else TrainedPolicy
+    scale = tc.get("residual_scale", DEFAULT_RESIDUAL_SCALE) if isinstance(tc, dict) else tc.residual_scale
+    return cls(net, m.mode, config, num_envs, obs_norm, m.residual, float(scale), core=core,
+               base_policy=base_policy, name=name)
