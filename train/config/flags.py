@@ -22,7 +22,7 @@ from typing import Any
 from coop_env import EnvConfig
 from coop_env.config import add_env_arguments, env_config_from_args
 from train.config.methods import FRAMEWORKS
-from train.config.settings import ACTIONS, ACTIVATIONS, RECIPES, PPOSettings, TrainConfig
+from train.config.settings import ACTIONS, ACTIVATIONS, RECIPES, PPOSettings, RLlibConfig, TrainConfig
 
 __all__ = ["field_docs", "add_settings_arguments", "settings_from_args", "add_training_arguments",
            "configs_from_args", "markdown_table", "DEPRECATED"]
@@ -132,18 +132,26 @@ def configs_from_args(args: argparse.Namespace, framework: str) -> tuple[EnvConf
 
 
 def markdown_table() -> str:
-    """The SB3 training configuration as a markdown table (flag, default, legacy value, meaning),
-    from the :class:`TrainConfig` fields and their docstrings (for the README)."""
-    docs = field_docs(TrainConfig)
-    default = TrainConfig()
-    legacy = TrainConfig.recipe("legacy")
-    rows = ["| flag | default (`fast`) | `legacy` | meaning |", "|---|---|---|---|"]
+    """Every training setting as a markdown table (for the README): its flag, its default in
+    ``coop-push train`` (recipe ``fast``), the ``legacy`` recipe's value where it differs, its
+    default in ``coop-push rllib``, and its meaning; the shared PPO settings first, then SB3's own,
+    then RLlib's own (an empty cell: the command has no such flag)."""
+    sb3, legacy, rllib = TrainConfig(), TrainConfig.recipe("legacy"), RLlibConfig()
+    docs_sb3, docs_rllib = field_docs(TrainConfig), field_docs(RLlibConfig)
+    names = [f.name for f in dataclasses.fields(TrainConfig)]
+    names += [f.name for f in dataclasses.fields(RLlibConfig) if f.name not in names]
+    rows = ["| flag | `train` (`fast`) | `legacy` | `rllib` | meaning |", "|---|---|---|---|---|"]
 
-    def show(v: Any) -> str:
+    def show(obj: Any, name: str) -> str:
+        if not hasattr(obj, name):
+            return ""
+        v = getattr(obj, name)
         return ",".join(map(str, v)) if isinstance(v, list) else str(v)
 
-    for f in dataclasses.fields(TrainConfig):
-        d, g = getattr(default, f.name), getattr(legacy, f.name)
-        rows.append(f"| `--{f.name.replace('_', '-')}` | {show(d)} | {show(g) if g != d else ''} | "
-                    f"{docs.get(f.name, '')} |")
+    for name in names:
+        d, g = show(sb3, name), show(legacy, name)
+        a, b = docs_sb3.get(name), docs_rllib.get(name)
+        meaning = a or b if not (a and b and a != b) else f"train: {a}; rllib: {b}"
+        rows.append(f"| `--{name.replace('_', '-')}` | {d} | {g if g != d else ''} | {show(rllib, name)} | "
+                    f"{meaning} |")
     return "\n".join(rows)
