@@ -140,3 +140,29 @@ def test_readme_keyword_table_lists_every_keyword():
         assert f"| `{k}` |" in table, k
         if s.default is not None and not isinstance(s.default, str):
             assert f"`{s.default}`" in table.split(f"| `{k}` |")[1].split("\n")[0], k
+
+
+def test_both_learners_take_the_shared_settings_under_one_spelling(capsys):
+    from train.config.flags import add_training_arguments, configs_from_args
+    from train.config.settings import PPOSettings, RLlibConfig
+
+    shared = {f.name for f in dataclasses.fields(PPOSettings)}
+    parsers = {}
+    for fw in ("sb3", "rllib"):
+        p = argparse.ArgumentParser()
+        add_training_arguments(p, fw)
+        parsers[fw] = p
+        flags = {a.dest for a in p._actions if a.option_strings and "--" + a.dest.replace("_", "-") in a.option_strings}
+        assert shared <= flags, fw
+    _, tc = configs_from_args(parsers["rllib"].parse_args(["--learning-rate", "1e-4", "--n-epochs", "3"]), "rllib")
+    assert isinstance(tc, RLlibConfig) and (tc.learning_rate, tc.n_epochs, tc.timesteps) == (1e-4, 3, 500_000)
+    # the earlier spellings of RLlib's command still work, and say which spelling replaces them
+    _, old = configs_from_args(parsers["rllib"].parse_args(["--lr", "1e-4", "--num-epochs", "3"]), "rllib")
+    assert old == tc
+    err = capsys.readouterr().err
+    assert "--lr is deprecated; use --learning-rate" in err and "--num-epochs is deprecated; use --n-epochs" in err
+    # an RLlib run's config.json of an earlier version (num_epochs, algorithm) reads back
+    stored = {**{k: v for k, v in tc.to_dict().items() if k != "n_epochs"}, "num_epochs": 3, "algorithm": "PPO"}
+    assert RLlibConfig.from_dict(stored) == tc
+    with pytest.raises(ValueError, match="'rllib' training settings"):
+        TrainConfig.from_dict(tc.to_dict())

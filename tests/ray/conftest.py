@@ -53,6 +53,6 @@ def stop(p):
 
 #: the smallest useful RLlib and SB3 runs (flags of coop-push rllib / train)
 TINY_RLLIB = ["--max-cycles", "50", "--train-batch-size", "200", "--minibatch-size", "100",
-              "--num-epochs", "1", "--net-arch", "16,16", "--quiet"]
+              "--n-epochs", "1", "--net-arch", "16,16", "--quiet"]
 TINY_SB3 = ["--max-cycles", "50", "--n-envs", "2", "--n-steps", "50", "--n-minibatches", "2",
             "--n-epochs", "1", "--net-arch", "16,16", "--eval-freq", "0", "--no-progress", "--quiet"]

@@ -20,6 +20,7 @@ trained policies loaded back from a run all take their sizes, spaces and packing
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from gymnasium import spaces
@@ -50,37 +51,37 @@ class SlotLayout:
             raise ValueError(f"action='wrench' needs mode='centralized' (one policy outputs the object's "
                              f"wrench), got mode={self.mode!r}")
 
-    @property
+    @cached_property
     def obs_dim(self) -> int:
         """One agent's observation (``18 + N``)."""
         return obs_dim(self.n_fingers)
 
-    @property
+    @cached_property
     def state_dim(self) -> int:
         """The global state (``16 + 2 N``)."""
         return state_dim(self.n_fingers)
 
-    @property
+    @cached_property
     def slots_per_env(self) -> int:
         return 1 if self.mode == "centralized" else self.n_fingers
 
-    @property
+    @cached_property
     def needs_state(self) -> bool:
         """Whether a slot observation holds the global state (``ctde``)."""
         return self.mode == "ctde"
 
-    @property
+    @cached_property
     def slot_obs_dim(self) -> int:
         if self.mode == "centralized":
             return self.n_fingers * self.obs_dim
         return self.obs_dim + (self.state_dim if self.needs_state else 0)
 
-    @property
+    @cached_property
     def actor_obs_dim(self) -> int:
         """What the actor reads: the first entries of a slot observation (all but ``ctde``'s state)."""
         return self.slot_obs_dim - (self.state_dim if self.needs_state else 0)
 
-    @property
+    @cached_property
     def action_dim(self) -> int:
         """A slot's action: 3 (wrench), ``2 N`` (centralized) or 2 (one finger)."""
         if self.action == "wrench":

@@ -70,7 +70,7 @@ class TrainedPolicy:
 
     def network_actions(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
         """The network's deterministic slot actions for observations (B, N, obs_dim) and states."""
-        x = self.normalise(self.layout.slot_observations(obs, state.astype(np.float32)))
+        x = self.normalise(self.layout.slot_observations(obs, np.asarray(state, dtype=np.float32)))
         with th.no_grad():
             return self.net._predict(th.as_tensor(x), deterministic=True).cpu().numpy()
 

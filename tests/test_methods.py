@@ -1,0 +1,51 @@
+"""The one method table (train/config/methods.py): a method's name, its flags, its run directories,
+its name in reports; the framework tables of config and learners agree."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from coop_env import make_config
+from train.config.flags import add_training_arguments, configs_from_args
+from train.config.methods import FRAMEWORKS, METHODS, method, method_of, run_name
+from train.config.settings import ACTIVATIONS
+from train.runs.run_dir import default_run_dir
+
+
+def _parse(framework: str, argv: list[str]):
+    p = argparse.ArgumentParser()
+    add_training_arguments(p, framework)
+    return configs_from_args(p.parse_args(argv), framework)
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_a_methods_flags_select_it_and_its_run_dir_bears_its_name(name):
+    m = METHODS[name]
+    cfg, tc = _parse(m.framework, [*m.flags, "--seed", "4", "--preset", "paper"])
+    assert method_of(tc) == m and method_of(tc.to_dict()) == m  # flags -> settings -> config.json -> method
+    assert tc.framework == m.framework and FRAMEWORKS[m.framework].settings is type(tc)
+    assert str(default_run_dir(m, cfg, tc.seed)) == f"runs/{name}-circle-paper-s4"
+    assert run_name(m, 4, force_weight=0.5) == f"{name}-f0.5-s4"
+    assert m.label(cfg.to_dict()) == name
+    assert m.label(make_config(reward_weights={"force": 1.0}).to_dict()) == f"{name}-f1"
+
+
+def test_the_table_holds_every_learned_method_once():
+    assert list(METHODS)[:8] == ["shared", "shared-residual", "centralized", "centralized-residual",
+                                 "centralized-wrench", "centralized-wrench-residual", "ctde", "ctde-residual"]
+    assert [n for n, m in METHODS.items() if m.framework == "rllib"] == ["rllib-shared", "rllib-independent"]
+    assert method_of({"mode": "shared", "framework": "rllib"}).name == "rllib-shared"
+    with pytest.raises(ValueError, match="method must be one of"):
+        method("ppo-shared")
+    with pytest.raises(ValueError, match="framework must be one of"):
+        method_of({"mode": "shared", "framework": "jax"})
+
+
+def test_the_learners_table_covers_every_framework():
+    from train.learners.frameworks import LEARNERS
+    from train.learners.sb3.networks import ACTIVATION_MODULES
+
+    assert set(LEARNERS) == set(FRAMEWORKS)
+    assert tuple(ACTIVATION_MODULES) == ACTIVATIONS
