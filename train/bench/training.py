@@ -164,6 +164,7 @@ def run_train_bench(args: argparse.Namespace) -> dict[str, Any]:
     extra: dict[str, Any] = ({"n_envs": 8, "n_steps": 64, "net_arch": [16, 16]} if quick else {})
     extra.update(_field_values(args.set))
     t0 = time.time()
+    # the machine as it starts (load), its thread settings once the runs have set them up
     res: dict[str, Any] = {"machine": machine_info(), "env_config": {k: cfg.to_dict()[k] for k in
                                                                      ("task", "preset", "f_max")},
                            "mode": args.mode, "max_steps": max_steps, "eval_freq": eval_freq,
@@ -188,6 +189,7 @@ def run_train_bench(args: argparse.Namespace) -> dict[str, Any]:
                 for k, (desc, thr, higher) in TRAIN_TARGETS.items()}
     # the default recipe's targets (the other recipes' are under "recipes")
     res["targets"] = res["recipes"].get("fast", {}).get("targets", {})
+    res["machine"] = {**machine_info(), "load_average_1min": res["machine"]["load_average_1min"]}
     res["total_wall_s"] = time.time() - t0
     if args.curves:
         plot_curves(res, Path(args.curves))
@@ -265,7 +267,9 @@ def format_train_table(res: dict[str, Any]) -> str:
              f"(IQM [min, max] over seeds)", *(f"  {x}" for x in describe(res["machine"]))]
     for recipe, d in res["recipes"].items():
         s = d["summary"]
-        lines.append(f"  {recipe}: seeds {s['seeds']}, {s['reached_planner']} reached the planner")
+        tc = d["runs"][0]["training"] if d["runs"] else {}
+        lines.append(f"  {recipe}: seeds {s['seeds']}, {s['reached_planner']} reached the planner; trained on "
+                     f"{tc.get('torch_threads', '?')} torch and {tc.get('sim_threads', '?')} simulator threads")
         for k, unit in (("env_steps_per_s", ""), ("steps_to_planner", ""), ("seconds_to_planner", " s"),
                         ("wall_to_planner", " s"), ("update_percent", " %"), ("rollout_steps_per_s", ""),
                         ("update_steps_per_s", "")):
