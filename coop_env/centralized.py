@@ -8,7 +8,7 @@ import gymnasium as gym
 
 from .config import EnvConfig, keyword_table, make_config
 from .core import CoopPushCore
-from .layout import ACTION_DIM, obs_dim, observation_table
+from .layout import ACTION_DIM, memory_table, observation_table
 from .parallel import SingleCoreView, action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushCentralizedEnv"]
@@ -44,6 +44,11 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
     to order 1):
 
 {obs_table}
+
+    The ``memory`` keyword appends optional memory channels to each finger's observation (off by
+    default; ``coop_env.layout.MEMORY_CHANNELS``, slices ``obs_layout(N, memory)``):
+
+{memory_table}
 
     ## Rewards
 
@@ -97,7 +102,7 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
         n = self.n_fingers = cfg.n_fingers
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt}
         self.render_mode = cfg.render_mode
-        self.observation_space = observation_box(n * obs_dim(n))
+        self.observation_space = observation_box(n * self.core.obs_dim)
         self.action_space = action_box(cfg, n)
         self._shape = (ACTION_DIM * n,)
         self._needs_reset = True
@@ -140,4 +145,5 @@ def _indent(table: str) -> str:
 
 if CoopPushCentralizedEnv.__doc__:  # the tables come from their one home (no docstrings under -OO)
     CoopPushCentralizedEnv.__doc__ = CoopPushCentralizedEnv.__doc__.replace(
-        "{obs_table}", _indent(observation_table())).replace("{keyword_table}", _indent(keyword_table()))
+        "{obs_table}", _indent(observation_table())).replace("{keyword_table}", _indent(keyword_table())).replace(
+        "{memory_table}", _indent(memory_table()))

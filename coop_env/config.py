@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from .geometry import Body, Grasp, make_body, make_grasp, paper_triangle
+from .layout import MEMORY_CHANNELS
 from .presets import PRESETS
 from .trajectories import TASKS
 
@@ -84,6 +85,27 @@ def _choice(name: str, x: Any, choices: tuple, allow_none: bool = False) -> Any:
 
 def _passthrough(name: str, x: Any) -> Any:
     return x
+
+
+#: the options of the ``memory`` keyword (one per channel of ``layout.MEMORY_CHANNELS``): off value, check
+_MEMORY_OPTIONS: dict[str, tuple[Any, Callable[[str, Any], Any]]] = {
+    "integral_tau": (None, lambda n, x: _positive(n, x, allow_none=True)),
+    "last_force": (False, _flag),
+}
+assert set(_MEMORY_OPTIONS) == {c.option for c in MEMORY_CHANNELS}, "one check per memory channel"
+
+
+def _memory(name: str, x: Any) -> dict[str, Any] | None:
+    """``None`` or a dict of memory options -> every option with its value (``None`` when none is on)."""
+    if x is None:
+        return None
+    if not isinstance(x, dict):
+        raise ValueError(f"{name} must be None or a dict with keys {sorted(_MEMORY_OPTIONS)}, got {x!r}")
+    unknown = sorted(set(x) - set(_MEMORY_OPTIONS))
+    if unknown:
+        raise ValueError(f"{name}: unknown keys {unknown}; allowed {sorted(_MEMORY_OPTIONS)}")
+    out = {k: check(f"{name}[{k!r}]", x.get(k, off)) for k, (off, check) in _MEMORY_OPTIONS.items()}
+    return out if any(out[k] != off for k, (off, _) in _MEMORY_OPTIONS.items()) else None
 
 
 # ---------------------------------------------------------------------------- the spec
@@ -161,6 +183,10 @@ class EnvConfig:
                                       "reject grasps that are not force-closure", _flag, cli="bool")
     render_pressure: bool = _kw("render_pressure", False, "bool",
                                 "draw the pressure distribution as a heat map", _flag, cli="bool")
+    memory: dict[str, Any] | None = _kw(
+        "memory", None, "dict or None",
+        "memory channels appended to every observation: {'integral_tau': s (leaky integral of the errors), "
+        "'last_force': bool (own last force)} (None: none)", _memory, cli="json")
     raw: dict[str, Any] = field(repr=False, default_factory=dict)
 
     @property
@@ -243,15 +269,18 @@ def make_config(**kwargs: Any) -> EnvConfig:
     grasp = make_grasp(body, c["contacts"], v["mu_f"], v["require_force_closure"])
     rw = _weights("reward_weights", c["reward_weights"] or {}, DEFAULT_REWARD_WEIGHTS)
     term = _termination(c["termination"], v["task"])
+    tau = (v["memory"] or {}).get("integral_tau")
+    if tau is not None and tau < v["control_dt"]:
+        raise ValueError(f"memory['integral_tau'] must be at least control_dt ({v['control_dt']} s), got {tau}")
     raw = dict(c)
     raw.update({k: v[k] for k in ("f_max", "mu_f", "control_dt", "physics_dt", "max_cycles",
-                                  "quadrature", "require_force_closure", "render_pressure")})
+                                  "quadrature", "require_force_closure", "render_pressure", "memory")})
     return EnvConfig(task=v["task"], preset=v["preset"], f_max=v["f_max"], mu_f=v["mu_f"],
                      control_dt=v["control_dt"], physics_dt=v["physics_dt"],
                      max_cycles=v["max_cycles"], body=body, grasp=grasp, reward_weights=rw,
                      termination=term, render_mode=v["render_mode"], action_mode=v["action_mode"],
                      quadrature=v["quadrature"], require_force_closure=v["require_force_closure"],
-                     render_pressure=v["render_pressure"], raw=raw)
+                     render_pressure=v["render_pressure"], memory=v["memory"], raw=raw)
 
 
 # ---------------------------------------------------------------------------- command line

@@ -25,9 +25,9 @@ from .layout import (
     THETA_SCALE,
     VEL_SCALE,
     actions_to_forces,
-    obs_dim,
+    memory_channels,
     obs_layout,
-    state_dim,
+    state_layout,
 )
 from .presets import PRESET_REGISTRY
 from .rng import philox_keys
@@ -139,8 +139,10 @@ class CoopPushCore:
         self.smoothing_length = float(CELL_SMOOTHING * np.sqrt(self.quad.areas.mean()))
         self._l2 = self.smoothing_length**2
         self.W = cfg.grasp.W.copy()  # (3, 2N)
-        self.obs_dim = obs_dim(N)
-        self.state_dim = state_dim(N)
+        #: the memory channels in the observations (``layout.MEMORY_CHANNELS``; config ``memory``)
+        self.memory_channels = memory_channels(cfg.memory)
+        self.obs_layout, self.state_layout = obs_layout(N, cfg.memory), state_layout(N, cfg.memory)
+        self.obs_dim, self.state_dim = self.obs_layout.dim, self.state_layout.dim
         # state
         self.q = np.zeros((B, 3))
         self.v = np.zeros((B, 3))
@@ -149,6 +151,8 @@ class CoopPushCore:
         self.params = np.zeros((B, 3, traj.N_PARAMS))
         self.forces = np.zeros((B, N, 2))
         self.done = np.ones(B, dtype=bool)
+        #: the stored memory channels (``err_integral`` as z / tau; (B, 0) without it)
+        self.memory = np.zeros((B, 3 if "err_integral" in self.memory_channels else 0))
         # hidden friction
         K = self.quad.n_cells
         self.mass = np.full(B, cfg.body.mass)
@@ -205,6 +209,9 @@ class CoopPushCore:
 
     @cfg.setter
     def cfg(self, cfg: EnvConfig) -> None:
+        if hasattr(self, "_cfg") and memory_channels(cfg.memory) != self.memory_channels:
+            raise ValueError(f"cfg: memory channels {self.memory_channels} are fixed at construction, got "
+                             f"{memory_channels(cfg.memory)}")
         self._cfg = cfg
         if hasattr(self, "_state"):
             self._bundle()
@@ -220,10 +227,14 @@ class CoopPushCore:
         ep(*args)
 
     def _bundle(self) -> None:
-        cfg = self.cfg
+        cfg, L = self.cfg, self.obs_layout
+        tau = (cfg.memory or {}).get("integral_tau")
+        at = {name: L[name].start if name in self.memory_channels else -1 for name in ("err_integral", "last_force")}
         self._spec = TaskSpec(self._f_max, float(cfg.control_dt), int(cfg.max_cycles), self._use_term, self._term[0],
-                              self._term[1], self._weights, float(cfg.force_scale), self._obs_scales)
-        self._state = State(self.q, self.v, self.t, self.steps, self.params, self.forces, self.done)
+                              self._term[1], self._weights, float(cfg.force_scale), self._obs_scales,
+                              0.0 if tau is None else float(cfg.control_dt) / float(tau), at["err_integral"],
+                              at["last_force"])
+        self._state = State(self.q, self.v, self.t, self.steps, self.params, self.forces, self.done, self.memory)
         self._fr = Friction(self.mass, self.inertia, self.mu, self.mu_f_true, self.sF, self.sT, self._mu_f_scale,
                             self._mass_scale, self.cw, self._cw32, self._coef, self._lam, self._centre, self._stick)
         self._solver = Solver(float(cfg.physics_dt), int(cfg.n_substeps), self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER,
@@ -592,11 +603,15 @@ class CoopPushCore:
             vdx / VEL_SCALE, vdy / VEL_SCALE, dqd[:, 2] / OMEGA_SCALE,
             adx / ACC_SCALE, ady / ACC_SCALE, ddqd[:, 2] / ACC_SCALE, c, s,
         ], axis=1)  # (B, OBS_SHARED): pos_err ... heading
-        L = obs_layout(N)
+        L = self.obs_layout
         obs = np.empty((B, N, self.obs_dim), dtype=np.float32)
         obs[:, :, :OBS_SHARED] = shared[:, None, :]
         obs[:, :, L.span("contact", "normal")] = self._Lobs[None]
         obs[:, :, L.agent_id] = self._onehot[None]
+        if "err_integral" in self.memory_channels:
+            obs[:, :, L.err_integral] = self.memory[:, None, :]
+        if "last_force" in self.memory_channels:
+            obs[:, :, L.last_force] = self.forces / self.cfg.force_scale
         return obs
 
     def state(self, env_ids: Any = None) -> np.ndarray:
@@ -605,15 +620,16 @@ class CoopPushCore:
         ``F_1n, F_1t, ..., F_Nn, F_Nt``. Holds nothing of the hidden friction. ``env_ids``: just
         those rows."""
         if env_ids is None:
-            q, v, t, params, forces = self.q, self.v, self.t, self.params, self.forces
+            q, v, t, params, forces, mem = self.q, self.v, self.t, self.params, self.forces, self.memory
         else:
-            q, v, t, params, forces = (x[env_ids] for x in (self.q, self.v, self.t, self.params, self.forces))
+            q, v, t, params, forces, mem = (x[env_ids] for x in (self.q, self.v, self.t, self.params, self.forces,
+                                                                  self.memory))
         qd, dqd, ddqd = traj.evaluate(params, t)
-        return np.concatenate([q, v, qd, dqd, ddqd, t[:, None], forces.reshape(len(t), 2 * self.n_fingers)],
+        return np.concatenate([q, v, qd, dqd, ddqd, t[:, None], forces.reshape(len(t), 2 * self.n_fingers), mem],
                               axis=1).astype(np.float32)
 
     # ------------------------------------------------------------------ snapshot
-    _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "mass", "inertia", "cw",
+    _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "memory", "mass", "inertia", "cw",
                     "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache",
                     "_cw32", "_coef", "_lam", "_centre", "_mu_f_scale", "_mass_scale")
 

@@ -8,6 +8,8 @@
   :func:`actions_to_forces`, arrays), and its inverse (:func:`forces_to_actions`);
 - the friction-cone edges ``W_i (1, +-mu_f)`` of the linearised cones (:func:`cone_edges`,
   :func:`cone_edge_pair`, :func:`edge_weights_to_force`);
+- the optional memory channels appended to the observation (:data:`MEMORY_CHANNELS`, off by
+  default: ``obs_layout(N, memory=...)``, :func:`memory_channels`);
 - the agent names ``finger_0 ... finger_{N-1}`` (:func:`agent_names`) and the info keys.
 
 The compiled helpers (``@njit``, ``inline="always"``) are the ones the step kernels call, so the
@@ -26,6 +28,7 @@ from numba import njit
 __all__ = [
     "POS_SCALE", "THETA_SCALE", "VEL_SCALE", "OMEGA_SCALE", "ACC_SCALE",
     "Field", "Layout", "OBS_FIELDS", "STATE_FIELDS", "OBS_BASE", "STATE_BASE", "OBS_SHARED",
+    "ERR_ENTRIES", "MemoryChannel", "MEMORY_CHANNELS", "memory_channels", "memory_table",
     "obs_layout", "state_layout", "obs_dim", "state_dim", "observation_table", "state_table",
     "AGENT_PREFIX", "agent_names", "agent_index", "INFO_KEYS", "AGENT_INFO_KEYS",
     "ACTION_DIM", "action_to_force", "clip_to_cone", "actions_to_forces", "forces_to_actions",
@@ -138,26 +141,88 @@ class Layout:
         return f"Layout(n_fingers={self.n_fingers}, dim={self.dim}: {body})"
 
 
-@cache
-def obs_layout(n_fingers: int) -> Layout:
-    """The per-agent observation of ``n_fingers`` fingers as named slices (:data:`OBS_FIELDS`)."""
-    return Layout(OBS_FIELDS, n_fingers)
+# ---------------------------------------------------------------------- memory channels
+@dataclass(frozen=True)
+class MemoryChannel:
+    """An optional observation entry that carries history (what lets a policy identify the hidden
+    friction), appended after ``agent_id`` when its ``option`` of the ``memory`` configuration
+    keyword is set (``coop_env.config``). ``field`` is its observation entry; ``in_state``: the
+    global state carries it too (appended after ``finger_forces``), so a centralized critic reading
+    the state sees what the actors remember; ``option_help`` documents the option's value.
+
+    A new channel is one entry here, its option's check in ``coop_env.config``, and its update in
+    ``task_kernels._memory_env`` (the compiled per-step kernel)."""
+
+    field: Field
+    option: str
+    option_help: str
+    in_state: bool = False
+
+
+#: the memory channels, in the order they follow ``agent_id`` (each off by default)
+MEMORY_CHANNELS: tuple[MemoryChannel, ...] = (
+    MemoryChannel(Field("err_integral", 3, "leaky integral of the observation's `pos_err`, `theta_err`: "
+                        "`z <- z + dt (e - z / tau)`, 0 at reset; the entry is `z / tau`", unit="1"),
+                  "integral_tau", "seconds > 0, at least control_dt: the integral's time constant tau",
+                  in_state=True),
+    MemoryChannel(Field("last_force", 2, "own last applied `F_in, F_it` (after clipping) / `F_scale`", unit="1"),
+                  "last_force", "bool: add the channel"),
+)
+_CHANNELS = {c.field.name: c for c in MEMORY_CHANNELS}
+
+
+def memory_channels(memory: Any = None) -> tuple[str, ...]:
+    """The names of the memory channels that are on, in layout order: ``memory`` is ``None`` (none),
+    the ``memory`` configuration value (a dict of :data:`MEMORY_CHANNELS` options, e.g.
+    ``{"integral_tau": 0.5, "last_force": True}``; an option that is ``None`` or ``False`` is off),
+    an ``EnvConfig`` (its ``memory``) or a sequence of channel names."""
+    if memory is None:
+        return ()
+    if hasattr(memory, "memory") and not isinstance(memory, dict):  # an EnvConfig
+        return memory_channels(memory.memory)
+    if isinstance(memory, dict):
+        options = {c.option for c in MEMORY_CHANNELS}
+        unknown = sorted(set(memory) - options)
+        if unknown:
+            raise ValueError(f"memory: unknown options {unknown}; allowed {sorted(options)}")
+        return tuple(c.field.name for c in MEMORY_CHANNELS
+                     if memory.get(c.option) is not None and memory.get(c.option) is not False)
+    if isinstance(memory, str):
+        memory = (memory,)
+    names = tuple(memory)
+    unknown = [n for n in names if n not in _CHANNELS]
+    if unknown:
+        raise ValueError(f"memory: unknown channels {unknown}; channels are {list(_CHANNELS)}")
+    return tuple(n for n in _CHANNELS if n in names)
 
 
 @cache
-def state_layout(n_fingers: int) -> Layout:
-    """The global state of ``n_fingers`` fingers as named slices (:data:`STATE_FIELDS`)."""
-    return Layout(STATE_FIELDS, n_fingers)
+def _layout(kind: str, n_fingers: int, channels: tuple[str, ...]) -> Layout:
+    fields = OBS_FIELDS if kind == "obs" else STATE_FIELDS
+    extra = tuple(_CHANNELS[n].field for n in channels if kind == "obs" or _CHANNELS[n].in_state)
+    return Layout(fields + extra, n_fingers)
 
 
-def obs_dim(n_fingers: int) -> int:
+def obs_layout(n_fingers: int, memory: Any = None) -> Layout:
+    """The per-agent observation of ``n_fingers`` fingers as named slices (:data:`OBS_FIELDS`, then
+    the memory channels that ``memory`` turns on, see :func:`memory_channels`)."""
+    return _layout("obs", n_fingers, memory_channels(memory))
+
+
+def state_layout(n_fingers: int, memory: Any = None) -> Layout:
+    """The global state of ``n_fingers`` fingers as named slices (:data:`STATE_FIELDS`, then the
+    memory channels of ``memory`` that the state carries)."""
+    return _layout("state", n_fingers, memory_channels(memory))
+
+
+def obs_dim(n_fingers: int, memory: Any = None) -> int:
     """Length of one agent's observation."""
-    return obs_layout(n_fingers).dim
+    return obs_layout(n_fingers, memory).dim
 
 
-def state_dim(n_fingers: int) -> int:
+def state_dim(n_fingers: int, memory: Any = None) -> int:
     """Length of the global state."""
-    return state_layout(n_fingers).dim
+    return state_layout(n_fingers, memory).dim
 
 
 #: observation entries that do not depend on N (the one-hot index follows them)
@@ -166,6 +231,8 @@ OBS_BASE = sum(f.size for f in OBS_FIELDS)
 STATE_BASE = sum(f.size for f in STATE_FIELDS)
 #: the leading observation entries that are the same for every agent (pose error ... heading)
 OBS_SHARED = obs_layout(1).heading.stop
+#: the observation entries the ``err_integral`` memory channel integrates (``pos_err``, ``theta_err``)
+ERR_ENTRIES = obs_layout(1).span("pos_err", "theta_err")
 
 
 def _index_text(f: Field, start: int) -> str:
@@ -199,6 +266,15 @@ def state_table() -> str:
                (str(i) if f.size == 1 else f"{i}-{i + f.size - 1}"))
         rows.append(f"| {idx} | `{f.name}` | {f.content} | {f.unit} |")
         i += f.size
+    return "\n".join(rows)
+
+
+def memory_table() -> str:
+    """The memory channels as a markdown table (name, entries, content, option, in the state)."""
+    rows = ["| name | entries | content | `memory` option | in `state()` |", "| --- | --- | --- | --- | --- |"]
+    for c in MEMORY_CHANNELS:
+        rows.append(f"| `{c.field.name}` | {c.field.size} | {c.field.content} | `{c.option}`: {c.option_help} | "
+                    f"{'yes' if c.in_state else 'no'} |")
     return "\n".join(rows)
 
 

@@ -19,7 +19,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from .config import EnvConfig, make_config
 from .core import FRICTION_OPTIONS, CoopPushCore
-from .layout import ACTION_DIM, AGENT_INFO_KEYS, INFO_KEYS, agent_names, obs_dim, state_dim
+from .layout import ACTION_DIM, AGENT_INFO_KEYS, INFO_KEYS, agent_names
 
 __all__ = [
     "CoopPushParallelEnv",
@@ -190,7 +190,7 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         self.render_mode = cfg.render_mode
         self.possible_agents = agent_names(n)
         self.agents: list[str] = []
-        self.state_space = observation_box(state_dim(n))
+        self.state_space = observation_box(self.core.state_dim)
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._act = np.zeros((1, n, ACTION_DIM))
         self._normalized = self.core.cfg.action_mode == "normalized"
@@ -218,7 +218,7 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     @functools.lru_cache(maxsize=None)  # noqa: B019, UP033 (PettingZoo: same object each call)
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        return observation_box(obs_dim(self.n_fingers))
+        return observation_box(self.core.obs_dim)
 
     @functools.lru_cache(maxsize=None)  # noqa: B019, UP033
     def action_space(self, agent: str) -> spaces.Box:

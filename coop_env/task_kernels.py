@@ -21,19 +21,21 @@ import numpy as np
 from numba import njit, prange
 
 from .friction import GRAVITY, fit_field, uniform_loads
-from .layout import OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
+from .layout import ERR_ENTRIES, OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction
 from .rng import box_muller, draw_stream
 from .trajectories import AMP, C0, C1, FREQ, N_DRAWS, N_SIN, PHASE, T_BLEND, D
 
 PI = math.pi
+_ERR0, _N_ERR = ERR_ENTRIES.start, ERR_ENTRIES.stop - ERR_ENTRIES.start  # the entries err_integral integrates
 #: threaded kernels from this batch size on (below it starting the pool costs more than it saves)
 PARALLEL_MIN_BATCH = 64
 
 #: the batched episode state (B, ...): pose q and world velocity v (X, Y, theta), time, control
-#: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done
-State = namedtuple("State", ["q", "v", "t", "steps", "params", "forces", "done"])
+#: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done, and the
+#: stored memory channels (B, 3) (``err_integral`` as z / tau; (B, 0) when off)
+State = namedtuple("State", ["q", "v", "t", "steps", "params", "forces", "done", "memory"])
 #: the hidden friction of each env: mass, inertia, table mu, true finger mu_f, scales s_F, s_T and the
 #: finger-friction/mass scales (B,); cell weights c_k = mu p_k (B, K) (float64 and the float32 copy
 #: the solver reads), field coefficients (B, 5), tilt (B, 2), centre of pressure (B, 2), hull (B, 6)
@@ -48,9 +50,10 @@ Geometry = namedtuple("Geometry", ["px", "py", "rx32", "ry32", "r", "inv_r", "ar
 #: its warm-start cache (B, 14)
 Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache"])
 #: action bound and mapping, control period, episode length, termination, reward weights (4,),
-#: force normaliser, observation scales (5,)
+#: force normaliser, observation scales (5,); the memory channels: control_dt / tau of ``err_integral``
+#: and the observation index of ``err_integral`` and of ``last_force`` (-1: off; ``layout.obs_layout``)
 TaskSpec = namedtuple("TaskSpec", ["f_max", "control_dt", "max_cycles", "use_term", "term_pos", "term_theta",
-                                   "weights", "force_scale", "scales"])
+                                   "weights", "force_scale", "scales", "memory_rate", "integral_at", "force_at"])
 #: per-call results: body wrench fb (B, 3), observations (B, N, obs_dim) float32, reward, flags, errors,
 #: max normal force (B,), the reference (B, 3) x 3, friction wrench (B, 3), power (B,), cell passes (B,)
 Outputs = namedtuple("Outputs", ["fb", "obs", "reward", "terminated", "truncated", "ep", "eth", "maxfn", "qd", "dqd",
@@ -186,17 +189,41 @@ def _post_env(b, state, geo, task, out):
             o[OBS_BASE + k] = 1.0 if k == i else 0.0
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _memory_env(b, advance, state, task, out):
+    """The memory channels of env ``b``'s observations (``layout.MEMORY_CHANNELS``), after
+    :func:`_post_env`: ``err_integral`` (advanced one control period when ``advance``:
+    ``z <- z + dt (e - z / tau)`` on the observed ``pos_err``, ``theta_err``, kept as ``z / tau``) and
+    every finger's own ``last_force`` ``(F_n, F_t) / F_scale``."""
+    obs, ia, fa = out.obs, task.integral_at, task.force_at
+    N = obs.shape[1]
+    if ia >= 0:
+        m, e, rate = state.memory[b], obs[b, 0], task.memory_rate
+        for k in range(_N_ERR):
+            if advance:
+                m[k] += rate * (e[_ERR0 + k] - m[k])
+            for i in range(N):
+                obs[b, i, ia + k] = m[k]
+    if fa >= 0:
+        forces, fs = state.forces, task.force_scale
+        for i in range(N):
+            obs[b, i, fa] = forces[b, i, 0] / fs
+            obs[b, i, fa + 1] = forces[b, i, 1] / fs
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def post_parallel(ids, state, geo, task, out):
     """:func:`_post_env` for the envs ``ids`` (threaded)."""
     for j in prange(ids.shape[0]):
         _post_env(ids[j], state, geo, task, out)
+        _memory_env(ids[j], False, state, task, out)
 
 
 @njit(cache=True, error_model="numpy")
 def post_serial(ids, state, geo, task, out):
     for j in range(ids.shape[0]):
         _post_env(ids[j], state, geo, task, out)
+        _memory_env(ids[j], False, state, task, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -208,6 +235,7 @@ def _step_env(b, actions, normalized, state, fr, geo, solver, task, out):
     state.t[b] += task.control_dt
     state.steps[b] += 1
     _post_env(b, state, geo, task, out)
+    _memory_env(b, True, state, task, out)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -269,6 +297,7 @@ def _reset_env(j, i, rng, pv, geo, state, fr, solver, u_traj, bad):
     state.steps[i] = 0
     state.forces[i] = 0.0
     state.done[i] = False
+    state.memory[i, :] = 0.0
     solver.cache[i, :] = 0.0
 
 

@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
-from .layout import ACTION_DIM, INFO_KEYS, obs_dim
+from .layout import ACTION_DIM, INFO_KEYS
 from .parallel import action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushVectorEnv"]
@@ -70,7 +70,7 @@ class CoopPushVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt,
                          "autoreset_mode": mode}
         self.render_mode = cfg.render_mode
-        self.single_observation_space = observation_box(n * obs_dim(n))
+        self.single_observation_space = observation_box(n * self.core.obs_dim)
         self.single_action_space = action_box(cfg, n)
         self.observation_space = batch_space(self.single_observation_space, B)
         self.action_space = batch_space(self.single_action_space, B)

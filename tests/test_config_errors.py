@@ -52,6 +52,8 @@ BAD = {
     "bad reward weight key": ({"reward_weights": {"speed": 1.0}}, ["reward_weights", "speed",
                                                                    "pos"]),
     "bad termination": ({"termination": {"pos": -1.0}}, ["termination"]),
+    "bad memory option": ({"memory": {"integral_tau": -1.0}}, ["memory", "integral_tau", "positive"]),
+    "unknown memory key": ({"memory": {"history": 4}}, ["memory", "history", "last_force"]),
 }
 
 

@@ -38,7 +38,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from coop_env import CoopPushCore, EnvConfig, make_config
-from coop_env.layout import agent_names
+from coop_env.layout import agent_names, obs_layout, state_layout
 
 __all__ = ["SliceExtractor", "CTDEPolicy", "TrainedPolicy", "load_policy", "config_diff",
            "ACTIVATIONS", "build_sb3_policy", "slot_observations"]
@@ -278,7 +278,7 @@ def load_policy(run_dir: str | Path, config: EnvConfig | None = None, num_envs: 
         return load_rllib_policy(meta, ckpt, config, num_envs, name=meta.get("name", run_dir.name))
     mode = tc["mode"]
     N = config.n_fingers
-    obs_dim, state_dim = 18 + N, 16 + 2 * N
+    obs_dim, state_dim = obs_layout(N, config.memory).dim, state_layout(N, config.memory).dim
     odim = {"shared": obs_dim, "centralized": N * obs_dim, "ctde": obs_dim + state_dim}[mode]
     from .wrench import action_dim, make_trained_policy  # finger actions or the learned wrench
 

@@ -56,7 +56,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 from coop_env import CoopPushCore, EnvConfig, make_config
-from coop_env.layout import agent_names, obs_dim, state_dim
+from coop_env.layout import agent_names
 
 from .config import MODES
 
@@ -110,8 +110,8 @@ class CoopPushVecEnv(VecEnv):
         self.n_sim_envs = M = int(num_envs)
         self.n_agents = N = cfg.n_fingers
         self.agents = agent_names(N)
-        self.obs_dim = obs_dim(N)
-        self.state_dim = state_dim(N)
+        self.obs_dim = self.core.obs_dim  # the layouts of cfg (memory channels included)
+        self.state_dim = self.core.state_dim
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
         self.render_mode = None

@@ -1,0 +1,203 @@
+"""The optional memory channels of the observation (``memory`` keyword, ``layout.MEMORY_CHANNELS``):
+off by default and then invisible; on, computed by the step kernel as its definition says, reset with
+the episode, and present in every view with the spaces' shapes."""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import coop_env
+from coop_env import CoopPushCore, make_config
+from coop_env import layout as L
+from coop_env.config import add_env_arguments, env_config_from_args
+
+MEMORY = {"integral_tau": 0.3, "last_force": True}
+N = 3
+BASE = L.obs_dim(N)  # 18 + N
+MEM_OBS, MEM_STATE = BASE + 5, L.state_dim(N) + 3
+
+
+def _rollout(core: CoopPushCore, steps: int, seed: int = 0, autoreset: bool = False):
+    rng = np.random.default_rng(seed)
+    out = [core.reset(seed=seed)]
+    rew = []
+    for _ in range(steps):
+        obs, r, *_ = core.step(rng.uniform(-1, 1, (core.num_envs, N, 2)), autoreset=autoreset)
+        out.append(obs)
+        rew.append(r)
+    return np.array(out), np.array(rew)
+
+
+def test_layout_appends_the_channels_after_agent_id() -> None:
+    O = L.obs_layout(N, MEMORY)
+    assert O.err_integral == slice(BASE, BASE + 3) and O.last_force == slice(BASE + 3, BASE + 5)
+    assert O.dim == MEM_OBS and L.obs_layout(N, ["last_force"]).last_force == slice(BASE, BASE + 2)
+    S = L.state_layout(N, MEMORY)  # the state carries the stored integral (the forces it has already)
+    assert S.names[-1] == "err_integral" and S.dim == MEM_STATE and "last_force" not in S.names
+    assert L.obs_layout(N) is L.obs_layout(N, None) is L.obs_layout(N, {"last_force": False})
+    assert L.memory_channels(make_config(memory=MEMORY)) == ("err_integral", "last_force")
+    with pytest.raises(ValueError, match="channels are"):
+        L.obs_layout(N, ["history"])
+
+
+def test_off_is_the_default_and_changes_nothing_else() -> None:
+    assert make_config().memory is None and make_config(memory={"last_force": False}).memory is None
+    kw = dict(task="hold", preset="hard", max_cycles=30)
+    plain, mem = CoopPushCore(4, **kw), CoopPushCore(4, memory=MEMORY, **kw)
+    assert plain.obs_dim == BASE and plain.state().shape == (4, L.state_dim(N))
+    o0, r0 = _rollout(plain, 70, autoreset=True)
+    o1, r1 = _rollout(mem, 70, autoreset=True)
+    np.testing.assert_array_equal(o1[..., :BASE], o0)  # the dynamics and the other entries are unchanged
+    np.testing.assert_array_equal(r1, r0)
+    np.testing.assert_array_equal(mem.state()[:, : L.state_dim(N)], plain.state())
+
+
+@pytest.mark.parametrize("B", [1, 70])  # serial and threaded kernels
+def test_err_integral_is_the_leaky_integral_of_the_observed_errors(B: int) -> None:
+    tau, dt = 0.25, 0.01
+    core = CoopPushCore(B, task="figure8", preset="hard", max_cycles=60, memory={"integral_tau": tau})
+    O = core.obs_layout
+    obs, _ = _rollout(core, 60, seed=3)
+    e = obs[:, :, 0, L.ERR_ENTRIES].astype(np.float64)  # the observed pos_err, theta_err (T+1, B, 3)
+    z = np.zeros((B, 3))
+    np.testing.assert_array_equal(obs[0, :, :, O.err_integral], 0.0)
+    for k in range(1, len(obs)):
+        z = z + dt * (e[k] - z / tau)  # z <- z + dt (e - z / tau)
+        np.testing.assert_allclose(obs[k, :, :, O.err_integral], np.repeat((z / tau)[:, None], N, 1),
+                                   rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(core.memory, z / tau, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(core.state()[:, core.state_layout.err_integral], z / tau, rtol=1e-6, atol=1e-7)
+    assert np.abs(z / tau).max() > 0.05  # the errors were not all zero
+
+
+def test_memory_restarts_with_every_episode() -> None:
+    core = CoopPushCore(6, task="hold", preset="hard", max_cycles=7, memory=MEMORY)
+    O = core.obs_layout
+    core.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        core.step(rng.uniform(-1, 1, (6, N, 2)))
+    assert (np.abs(core.memory) > 0).all()
+    obs = core.reset(env_ids=[1, 4])  # partial reset: those rows restart, the others keep their memory
+    for i in range(6):
+        restarted = i in (1, 4)
+        assert (obs[i, :, O.err_integral] == 0).all() == restarted
+        assert (obs[i, :, O.last_force] == 0).all() == restarted
+    obs, _, term, trunc, info = core.step(rng.uniform(-1, 1, (6, N, 2)))
+    obs, _, term, trunc, info = core.step(rng.uniform(-1, 1, (6, N, 2)), autoreset=True)  # steps 7 end
+    ended = info["reset_ids"]
+    assert set(ended.tolist()) == {0, 2, 3, 5}
+    np.testing.assert_array_equal(obs[ended][:, :, O.span("err_integral", "last_force")], 0.0)
+    assert (np.abs(info["final_obs"][:, :, O.err_integral]) > 0).all()
+
+
+def test_last_force_is_each_fingers_own_applied_force() -> None:
+    core = CoopPushCore(3, preset="hard", f_max=40.0, memory={"last_force": True})
+    O = core.obs_layout
+    assert O.dim == BASE + 2 and core.memory.shape == (3, 0)
+    core.reset(seed=2)
+    obs, *_ = core.step(np.random.default_rng(1).uniform(-1.3, 1.3, (3, N, 2)))
+    np.testing.assert_allclose(obs[:, :, O.last_force], core.forces / 40.0, rtol=1e-6)
+    np.testing.assert_allclose(core.observations(), obs)  # the recomputed observations agree
+
+
+def test_memory_is_deterministic_and_in_the_snapshot() -> None:
+    a, b = CoopPushCore(2, memory=MEMORY), CoopPushCore(2, memory=MEMORY)
+    oa, _ = _rollout(a, 20, seed=5)
+    ob, _ = _rollout(b, 20, seed=5)
+    np.testing.assert_array_equal(oa, ob)
+    snap = a.get_snapshot()
+    assert "memory" in snap
+    b.reset(seed=9)
+    b.set_snapshot(snap)
+    act = np.full((2, N, 2), 0.3)
+    np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
+    with pytest.raises(ValueError, match="memory"):
+        import dataclasses
+
+        a.cfg = dataclasses.replace(a.cfg, memory=None)
+
+
+def test_every_view_carries_the_channels() -> None:
+    par = coop_env.parallel_env(memory=MEMORY)
+    assert par.observation_space("finger_1").shape == (MEM_OBS,) and par.state_space.shape == (MEM_STATE,)
+    obs, _ = par.reset(seed=0)
+    obs, _, _, _, infos = par.step({a: np.array([0.5, 0.2], np.float32) for a in par.agents})
+    O = L.obs_layout(N, MEMORY)
+    for a in par.possible_agents:
+        assert par.observation_space(a).contains(obs[a])
+        np.testing.assert_allclose(obs[a][O.last_force], [infos[a]["normal_force"] / 30.0,
+                                                          infos[a]["tangential_force"] / 30.0], rtol=1e-6)
+    assert par.state().shape == (MEM_STATE,)
+    aec = coop_env.env(memory=MEMORY)
+    aec.reset(seed=0)
+    assert aec.observation_space("finger_0").shape == (MEM_OBS,) and aec.observe("finger_0").shape == (MEM_OBS,)
+    genv = gym.make("CoopPush-v0", memory=MEMORY)
+    o, _ = genv.reset(seed=0)
+    assert genv.observation_space.shape == (N * MEM_OBS,) and genv.observation_space.contains(o)
+    o, *_ = genv.step(genv.action_space.sample())
+    assert o.shape == (N * MEM_OBS,)
+    venv = gym.make_vec("CoopPush-v0", num_envs=3, vectorization_mode="vector_entry_point", memory=MEMORY)
+    o, _ = venv.reset(seed=0)
+    assert venv.single_observation_space.shape == (N * MEM_OBS,) and o.shape == (3, N * MEM_OBS)
+    o, *_ = venv.step(venv.action_space.sample())
+    assert venv.observation_space.contains(o)
+    venv.close()
+
+
+@pytest.mark.parametrize("mode,dim", [("shared", MEM_OBS), ("centralized", N * MEM_OBS),
+                                      ("ctde", MEM_OBS + MEM_STATE)])
+def test_sb3_adapter_slots_follow_the_layout(mode: str, dim: int) -> None:
+    from train.sb3_vec import CoopPushVecEnv
+
+    venv = CoopPushVecEnv(2, mode=mode, seed=0, memory=MEMORY)
+    assert venv.observation_space.shape == (dim,)
+    o = venv.reset()
+    venv.step_async(np.zeros((venv.num_envs, *venv.action_space.shape), np.float32))
+    o, *_ = venv.step_wait()
+    assert o.shape == (venv.num_envs, dim)
+
+
+def test_torchrl_view_carries_the_channels() -> None:
+    pytest.importorskip("torchrl")
+    from coop_env.torchrl_env import GROUP, CoopPushTorchRLEnv
+
+    env = CoopPushTorchRLEnv(num_envs=2, memory=MEMORY)
+    td = env.rollout(3)
+    assert env.observation_spec[GROUP, "observation"].shape == (2, N, MEM_OBS)
+    assert td[GROUP, "observation"].shape == (2, 3, N, MEM_OBS) and td["state"].shape == (2, 3, MEM_STATE)
+
+
+def test_readme_documents_the_channels() -> None:
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert L.memory_table() in readme
+
+
+def test_command_line_flag_is_generated() -> None:
+    p = argparse.ArgumentParser()
+    add_env_arguments(p)
+    assert "--memory" in p.format_help()
+    cfg = env_config_from_args(p.parse_args(["--memory", '{"integral_tau": 0.5}']))
+    assert cfg.memory == {"integral_tau": 0.5, "last_force": False}
+    assert env_config_from_args(p.parse_args([])).memory is None
+    assert make_config(**cfg.to_dict()).memory == cfg.memory  # stored run configurations round-trip
+
+
+@pytest.mark.parametrize("bad,words", [
+    ("yes", ["memory", "dict"]),
+    ({"tau": 1.0}, ["memory", "tau", "integral_tau"]),
+    ({"integral_tau": -1.0}, ["memory['integral_tau']", "positive"]),
+    ({"integral_tau": 0.001}, ["memory['integral_tau']", "control_dt"]),
+    ({"last_force": "yes"}, ["memory['last_force']", "True or False"]),
+])
+def test_bad_memory_values_raise_value_errors_naming_the_keyword(bad, words) -> None:
+    with pytest.raises(ValueError) as err:
+        make_config(memory=bad)
+    for w in words:
+        assert w in str(err.value), (w, str(err.value))
