@@ -628,6 +628,20 @@ class CoopPushCore:
         return np.concatenate([q, v, qd, dqd, ddqd, t[:, None], forces.reshape(len(t), 2 * self.n_fingers), mem],
                               axis=1).astype(np.float32)
 
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict[str, Any]:
+        """The arrays and configuration; not the compiled entry points (numba closures, which do not
+        pickle) nor the reused result arrays: :meth:`__setstate__` rebuilds the bundles and the entry
+        points are found again on the first call (from numba's cache)."""
+        state = self.__dict__.copy()
+        state["_entries"] = {}
+        state["_scratch"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bundle()
+
     # ------------------------------------------------------------------ snapshot
     _STATE_ATTRS = ("q", "v", "t", "steps", "params", "forces", "done", "memory", "mass", "inertia", "cw",
                     "mu", "sF", "sT", "mu_f_true", "friction", "friction_power", "_stick", "_newton_cache",

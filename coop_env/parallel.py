@@ -7,7 +7,6 @@ single env is the batch of one, not a second physics path).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import warnings
 from typing import Any
 
@@ -130,6 +129,12 @@ class SingleCoreView:
             self._renderer.close()
             self._renderer = None
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the renderer (a window or frame buffer; made again by ``render``)."""
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
 
 class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
     """Cooperative dynamic pushing of a planar rigid body by N fingers (PettingZoo ParallelEnv).
@@ -196,8 +201,8 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         self._normalized = self.core.cfg.action_mode == "normalized"
         self._renderer = None
         self._has_reset = False
-        self.observation_spaces = {a: self.observation_space(a) for a in self.possible_agents}
-        self.action_spaces = {a: self.action_space(a) for a in self.possible_agents}
+        self.observation_spaces = {a: observation_box(self.core.obs_dim) for a in self.possible_agents}
+        self.action_spaces = {a: action_box(cfg) for a in self.possible_agents}
 
     @property
     def max_cycles(self) -> int:
@@ -215,15 +220,15 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         if agent not in self._index:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019, UP033 (PettingZoo: same object each call)
     def observation_space(self, agent: str) -> spaces.Box:
+        """The same object at each call (PettingZoo's API), also in a pickled copy."""
         self._check_agent(agent)
-        return observation_box(self.core.obs_dim)
+        return self.observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019, UP033
     def action_space(self, agent: str) -> spaces.Box:
+        """The same object at each call (its sampling stream is the env's, also in a pickled copy)."""
         self._check_agent(agent)
-        return action_box(self.cfg)
+        return self.action_spaces[agent]
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None):

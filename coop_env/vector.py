@@ -201,6 +201,12 @@ class CoopPushVectorEnv(VectorEnv):
             frames.append(self._renderers[i].render())
         return None if self.render_mode == "human" else tuple(frames)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the renderers (made again by ``render``)."""
+        state = self.__dict__.copy()
+        state["_renderers"] = {}
+        return state
+
     def close_extras(self, **kwargs: Any) -> None:
         for r in getattr(self, "_renderers", {}).values():  # also after a failed __init__
             r.close()
