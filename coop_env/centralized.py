@@ -9,7 +9,7 @@ import gymnasium as gym
 from .config import EnvConfig, keyword_table, make_config
 from .core import CoopPushCore
 from .layout import ACTION_DIM, memory_table, observation_table
-from .parallel import SingleCoreView, action_box, as_real_array, observation_box
+from .views import SingleCoreView, action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushCentralizedEnv"]
 
@@ -129,8 +129,7 @@ class CoopPushCentralizedEnv(SingleCoreView, gym.Env):
                              "call reset() first")
         a = as_real_array(action, self._shape, "action")
         core = self.core
-        a = core._check_actions(a.reshape(1, self.n_fingers, ACTION_DIM))
-        obs, r, terminated, truncated, info = core._advance_one(a, core.cfg.action_mode == "normalized")
+        obs, r, terminated, truncated, info = core.step_single(a.reshape(1, self.n_fingers, ACTION_DIM))
         self._needs_reset = terminated or truncated
         if self.render_mode == "human":
             self.render()

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from .geometry import Body, Grasp, make_body, make_grasp, paper_triangle
-from .layout import MEMORY_CHANNELS
+from .layout import MEMORY_CHANNELS, UNBOUNDED_FORCE_SCALE
 from .presets import PRESETS
 from .trajectories import TASKS
 
@@ -199,8 +199,9 @@ class EnvConfig:
 
     @property
     def force_scale(self) -> float:
-        """Normaliser of forces in rewards and observations: ``f_max``, or 30 N if unbounded."""
-        return 30.0 if self.f_max is None else self.f_max
+        """Normaliser of forces in rewards and observations: ``f_max``, or 30 N if unbounded
+        (``layout.UNBOUNDED_FORCE_SCALE``)."""
+        return UNBOUNDED_FORCE_SCALE if self.f_max is None else self.f_max
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: v for k, v in self.raw.items()}

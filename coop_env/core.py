@@ -15,15 +15,17 @@ import numpy as np
 from . import trajectories as traj
 from .config import EnvConfig, make_config
 from .friction import PressureField, polygon_quadrature
+from .friction_params import FRICTION_OPTIONS, FrictionParams
 from .jit import entry_point
 from .layout import (
     ACC_SCALE,
-    OBS_SHARED,
+    INFO_KEYS,
     OMEGA_SCALE,
     POS_SCALE,
     STATE_BASE,
     THETA_SCALE,
     VEL_SCALE,
+    WARM_START_DIM,
     actions_to_forces,
     memory_channels,
     obs_layout,
@@ -40,12 +42,10 @@ from .task_kernels import (
     State,
     Streams,
     TaskSpec,
-    fit_fields,
     post_parallel,
     post_serial,
     reset_parallel,
     reset_serial,
-    set_friction,
     step_parallel,
     step_serial,
 )
@@ -56,21 +56,6 @@ NEWTON_MAX_ITER = 40
 NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocity (1e-10: mm drift in 2 s)
 
 __all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE", "FRICTION_OPTIONS"]
-
-#: the friction parameters ``reset(options=...)`` sets and ``friction_params()`` reads: key -> meaning, range
-FRICTION_OPTIONS: dict[str, str] = {
-    "mu": "table (support) friction coefficient; finite, > 0",
-    "pressure_coef": "log-polynomial coefficients c (5,) of the pressure field exp(c . (x, y, x^2, xy, y^2) / "
-                     "radius) (1 + lam . r); finite, kept exactly (the field must stay positive)",
-    "pressure_centre": "centre of pressure (2,), body frame, metres; strictly inside the body, reachable by a "
-                       "positive field (without pressure_coef the drawn coefficients are weakened as needed)",
-    "force_scale": "friction force scale s_F (the paper preset's); finite, > 0",
-    "torque_scale": "friction torque scale s_T (the paper preset's); finite, > 0",
-    "mu_f_scale": "finger friction scale (true mu_f = mu_f x scale; the hard preset's); finite, > 0",
-    "mass_scale": "mass and inertia scale (the hard preset's); finite, > 0",
-}
-_SCALAR_OPTIONS = ("mu", "force_scale", "torque_scale", "mu_f_scale", "mass_scale")
-_VECTOR_OPTIONS = {"pressure_coef": 5, "pressure_centre": 2}
 
 
 class _Fields:
@@ -97,7 +82,7 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-class CoopPushCore:
+class CoopPushCore(FrictionParams):
     """Batched cooperative-pushing simulator and task.
 
     Arguments: ``num_envs`` (B) and the configuration keywords of :mod:`coop_env.config`
@@ -171,7 +156,7 @@ class CoopPushCore:
         #: the pressure field of each env (``fields[i]``), built on demand from its parameters
         self.fields = _Fields(self)
         self._stick = np.zeros((B, 6))
-        self._newton_cache = np.zeros((B, 14))
+        self._newton_cache = np.zeros((B, WARM_START_DIM))  # Newton's warm start (layout.WARM_START)
         self._last_obs: np.ndarray | None = None  # observations of the last step or reset
         self._has_reset = False
         # diagnostics of the last step
@@ -181,8 +166,6 @@ class CoopPushCore:
         # per-env Philox streams (rng.py): key and block counter
         self._rng_keys = philox_keys(np.random.SeedSequence().spawn(B))
         self._rng_ctr = np.zeros(B, dtype=np.uint64)
-        self._scale_pos = np.array([POS_SCALE, POS_SCALE])
-        self._onehot = np.eye(N)
         self._Lobs = np.concatenate([cfg.grasp.points / POS_SCALE, cfg.grasp.normals], axis=1)
         self._action_shape = (B, N, 2)
         self._f_max = np.inf if cfg.f_max is None else float(cfg.f_max)
@@ -199,7 +182,7 @@ class CoopPushCore:
                              float(cfg.body.mass), float(cfg.body.inertia), float(cfg.mu_f))
         self._entries: dict[Any, Any] = {}
         self._bundle()
-        self._scratch: Outputs | None = None  # result arrays of the single-env path (_advance_one), reused
+        self._scratch: Outputs | None = None  # result arrays of the single-env path (step_single), reused
 
     @property
     def cfg(self) -> EnvConfig:
@@ -228,6 +211,7 @@ class CoopPushCore:
 
     def _bundle(self) -> None:
         cfg, L = self.cfg, self.obs_layout
+        self._normalized = cfg.action_mode == "normalized"
         tau = (cfg.memory or {}).get("integral_tau")
         at = {name: L[name].start if name in self.memory_channels else -1 for name in ("err_integral", "last_force")}
         self._spec = TaskSpec(self._f_max, float(cfg.control_dt), int(cfg.max_cycles), self._use_term, self._term[0],
@@ -280,14 +264,7 @@ class CoopPushCore:
         each a scalar/one vector for all of them or one row per env), set after the usual draw,
         which is otherwise unchanged (the same streams). Bad options raise ``ValueError`` before
         anything changes. :meth:`friction_params` reads them back."""
-        if env_ids is None:
-            ids = np.arange(self.num_envs)
-        else:
-            ids = np.atleast_1d(np.asarray(env_ids))
-            if ids.dtype == np.bool_:
-                ids = np.flatnonzero(ids)
-            if ids.dtype.kind not in "iu" or (ids.size and (ids.min() < 0 or ids.max() >= self.num_envs)):
-                raise ValueError(f"env_ids must be indices in [0, {self.num_envs}), got {env_ids!r}")
+        ids = np.arange(self.num_envs) if env_ids is None else self._env_ids(env_ids)
         n = len(ids)
         opts = self._friction_options(options, n)
         if seed is not None:
@@ -315,89 +292,6 @@ class CoopPushCore:
             obs = self.observations()
         self._last_obs = obs
         return obs
-
-    # ------------------------------------------------------------------ friction parameters
-    def friction_params(self, env_ids: Any = None) -> dict[str, np.ndarray]:
-        """The hidden friction of envs ``env_ids`` (default all), one row per env, keys
-        ``FRICTION_OPTIONS``: ``reset(env_ids=ids, options=core.friction_params(ids))`` gives the
-        same friction again."""
-        ids = np.arange(self.num_envs) if env_ids is None else np.atleast_1d(np.asarray(env_ids))
-        if ids.dtype == np.bool_:
-            ids = np.flatnonzero(ids)
-        return {"mu": self.mu[ids].copy(), "pressure_coef": self._coef[ids].copy(),
-                "pressure_centre": self._centre[ids].copy(), "force_scale": self.sF[ids].copy(),
-                "torque_scale": self.sT[ids].copy(), "mu_f_scale": self._mu_f_scale[ids].copy(),
-                "mass_scale": self._mass_scale[ids].copy()}
-
-    def _friction_options(self, options: Any, n: int) -> dict[str, np.ndarray]:
-        """Validated ``reset`` options as float arrays with one row per env being reset."""
-        if options is None:
-            return {}
-        if not isinstance(options, dict):
-            raise ValueError(f"options must be a dict with keys from {sorted(FRICTION_OPTIONS)} or None, "
-                             f"got {type(options).__name__}")
-        unknown = set(options) - set(FRICTION_OPTIONS)
-        if unknown:
-            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; allowed keys are "
-                             f"{sorted(FRICTION_OPTIONS)}")
-        out = {}
-        for key, val in options.items():
-            width = _VECTOR_OPTIONS.get(key)
-            try:
-                a = np.array(val, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"options[{key!r}] must be numbers: {FRICTION_OPTIONS[key]}; got {val!r}") from None
-            shapes = [(), (n,)] if width is None else [(width,), (n, width)]
-            if a.shape not in shapes:
-                raise ValueError(f"options[{key!r}] must have shape {' or '.join(map(str, shapes))} "
-                                 f"(one row per env being reset), got {a.shape}")
-            if not np.isfinite(a).all():
-                raise ValueError(f"options[{key!r}] must be finite: {FRICTION_OPTIONS[key]}; got {val!r}")
-            if width is None and (a <= 0).any():
-                raise ValueError(f"options[{key!r}] must be > 0: {FRICTION_OPTIONS[key]}; got {val!r}")
-            out[key] = np.ascontiguousarray(np.broadcast_to(a, (n,) if width is None else (n, width)))
-        if "pressure_centre" in out:
-            c = out["pressure_centre"]
-            vx, vy = self._vx, self._vy
-            ex, ey = np.roll(vx, -1) - vx, np.roll(vy, -1) - vy
-            side = ex[None] * (c[:, 1:2] - vy[None]) - ey[None] * (c[:, 0:1] - vx[None])  # (n, edges)
-            orient = np.sign(np.sum(vx * np.roll(vy, -1) - np.roll(vx, -1) * vy))
-            inside = (side * orient > 0).all(axis=1)
-            if not inside.all():
-                raise ValueError(f"options['pressure_centre'] must lie strictly inside the body (vertices "
-                                 f"{np.round(self.cfg.body.vertices, 4).tolist()} m); got "
-                                 f"{c[~inside][0].tolist()}")
-        if "pressure_coef" in out or "pressure_centre" in out:
-            # reachability, checked before anything changes: as given, or uniform-tilted when the
-            # drawn coefficients may be weakened
-            coef = out.get("pressure_coef", np.zeros((n, 5)))
-            centre = out.get("pressure_centre", np.zeros((n, 2)))
-            att = self._fit(coef, centre, np.full(n, True))[0]
-            if (att < 0).any():
-                j = int(np.flatnonzero(att < 0)[0])
-                raise ValueError(f"options: no positive pressure field has coefficients {coef[j].tolist()} "
-                                 f"and centre of pressure {centre[j].tolist()} (move the centre towards the "
-                                 f"centroid or weaken pressure_coef)")
-        return out
-
-    def _fit(self, coef: np.ndarray, centre: np.ndarray, exact: np.ndarray):
-        n, K = coef.shape[0], self.quad.n_cells
-        out_coef, out_lam, loads = np.empty((n, 5)), np.empty((n, 2)), np.empty((n, K))
-        att = fit_fields(np.ascontiguousarray(coef), np.ascontiguousarray(centre), exact, self._geo, out_coef,
-                         out_lam, loads)
-        return att, out_coef, out_lam, loads
-
-    def _set_friction(self, ids: np.ndarray, opts: dict[str, np.ndarray], bad: np.ndarray) -> None:
-        """Override the drawn friction of ``ids`` with the validated ``opts``."""
-        cur = self.friction_params(ids)
-        cur.update(opts)
-        exact = np.full(len(ids), "pressure_coef" in opts or "pressure_centre" not in opts)
-        att, coef, lam, loads = self._fit(cur["pressure_coef"], cur["pressure_centre"], exact)
-        if (att < 0).any():
-            raise RuntimeError(f"no positive pressure field for envs {ids[att < 0].tolist()}")
-        vals = np.stack([cur["mu"], cur["force_scale"], cur["torque_scale"], cur["mu_f_scale"],
-                         cur["mass_scale"], cur["pressure_centre"][:, 0], cur["pressure_centre"][:, 1]], axis=1)
-        set_friction(ids, vals, loads, coef, lam, self._geo, self._fr, bad)
 
     # ------------------------------------------------------------------ stepping
     def action_to_forces(self, actions: np.ndarray) -> np.ndarray:
@@ -431,12 +325,16 @@ class CoopPushCore:
     def truncate(self, env_ids: Any) -> None:
         """End the episodes of ``env_ids`` now (a time limit decided outside the core, e.g. a
         training's staggered first episodes): :meth:`reset_done` then resets them with the rest."""
+        self.done[self._env_ids(env_ids)] = True
+
+    def _env_ids(self, env_ids: Any) -> np.ndarray:
+        """``env_ids`` (indices or a boolean mask) as an index array; ``ValueError`` when out of range."""
         ids = np.atleast_1d(np.asarray(env_ids))
         if ids.dtype == np.bool_:
             ids = np.flatnonzero(ids)
         if ids.dtype.kind not in "iu" or (ids.size and (ids.min() < 0 or ids.max() >= self.num_envs)):
             raise ValueError(f"env_ids must be indices in [0, {self.num_envs}), got {env_ids!r}")
-        self.done[ids] = True
+        return ids
 
     def reset_done(self, obs: np.ndarray | None = None, final_state: bool = True
                    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -496,29 +394,29 @@ class CoopPushCore:
         ep, eth, maxfn, forces = out.ep, out.eth, out.maxfn, self.forces
         np.logical_or(terminated, truncated, out=self.done)
         self._last_obs = obs
-        info = {
-            "pos_err": ep,
-            "theta_err": eth,
-            "max_normal": maxfn,
-            "normal_forces": forces[..., 0].copy(),
-            "tangential_forces": forces[..., 1].copy(),
-            "friction_power": self.friction_power.copy(),
-            "time": self.t.copy(),
-        }
+        info = dict(zip(INFO_KEYS, (ep, eth, maxfn, forces[..., 0].copy(), forces[..., 1].copy(),
+                                    self.friction_power.copy(), self.t.copy())))
         return obs, reward, terminated, truncated, info
 
-    def _advance_one(self, a: np.ndarray, normalized: bool) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """:meth:`_advance` for the single-env views (B = 1, ``a`` validated float64): the
-        observations (1, N, obs_dim) (a fresh array), env 0's reward and flags as Python scalars
-        and its info (the keys of :meth:`_advance`; floats, and fresh (N,) arrays for the forces).
-        The kernel writes into result arrays reused from call to call (``_scratch``), so only the
-        observations are allocated."""
+    def step_single(self, actions: np.ndarray, checked: bool = False) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """One control step of a single-environment core (``num_envs == 1``): the step of the PettingZoo
+        and Gymnasium views. ``actions`` (1, N, 2) in the configured ``action_mode``.
+
+        Returns the observations (1, N, obs_dim) (a fresh array), the reward, ``terminated`` and
+        ``truncated`` as Python scalars, and the info (keys of :meth:`step`; floats, fresh (N,) arrays
+        for the forces). Cheaper than :meth:`step` at B = 1: the kernel writes into result arrays reused
+        from call to call and no (1,) arrays are made. ``checked=True`` skips the checks of ``actions``
+        for a caller that already made them a finite float64 C-contiguous array of shape (1, N, 2)
+        (the views validate them per agent, naming the agent)."""
+        if self.num_envs != 1:
+            raise ValueError(f"step_single() needs a core with num_envs=1, this one has {self.num_envs}; use step()")
+        a = actions if checked else self._check_actions(actions)
         if not self._has_reset:
             raise ValueError("CoopPushCore.step() called before reset(); call reset() first")
         out = self._scratch
         if out is None:
-            out = self._scratch = self._outputs(self.num_envs)
-        self._call(step_serial, a, normalized, self._state, self._fr, self._geo, self._solver, self._spec, out)
+            out = self._scratch = self._outputs(1)
+        self._call(step_serial, a, self._normalized, self._state, self._fr, self._geo, self._solver, self._spec, out)
         obs = self._last_obs = out.obs.copy()
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         self.done[0] = terminated or truncated
@@ -545,35 +443,6 @@ class CoopPushCore:
         ep = np.hypot(self.q[:, 0] - qd[:, 0], self.q[:, 1] - qd[:, 1])
         return ep, wrap_angle(self.q[:, 2] - qd[:, 2])
 
-    def _post_step(self):
-        """numpy reference of the compiled post-step (tests compare the two)."""
-        cfg = self.cfg
-        qd, dqd, ddqd = self.reference()
-        ep_vec = self.q[:, :2] - qd[:, :2]
-        ep = np.hypot(ep_vec[:, 0], ep_vec[:, 1])
-        eth = wrap_angle(self.q[:, 2] - qd[:, 2])
-        fn = self.forces[..., 0]
-        max_fn = fn.max(axis=1)
-        w = cfg.reward_weights
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        if cfg.termination is not None:
-            terminated = (ep > cfg.termination["pos"]) | (np.abs(eth) > cfg.termination["theta"])
-        terminated |= ~np.all(np.isfinite(self.q), axis=1) | ~np.all(np.isfinite(self.v), axis=1)
-        reward = (w["pos"] * np.exp(-ep / 0.05) + w["theta"] * np.exp(-np.abs(eth) / 0.2)
-                  - w["force"] * max_fn / cfg.force_scale - w["termination"] * terminated)
-        truncated = (self.steps >= cfg.max_cycles) & ~terminated
-        self.done[:] = terminated | truncated
-        info = {
-            "pos_err": ep,
-            "theta_err": eth,
-            "max_normal": max_fn,
-            "normal_forces": fn.copy(),
-            "tangential_forces": self.forces[..., 1].copy(),
-            "friction_power": self.friction_power.copy(),
-            "time": self.t.copy(),
-        }
-        return self._observations(qd, dqd, ddqd), reward, terminated, truncated, info
-
     def observations(self) -> np.ndarray:
         """Per-agent observations (B, N, obs_dim) of the current state (compiled path)."""
         B = self.num_envs
@@ -581,37 +450,6 @@ class CoopPushCore:
         self._call(post_parallel if B >= PARALLEL_MIN_BATCH else post_serial, np.arange(B), self._state, self._geo,
                    self._spec, out)
         obs = out.obs
-        return obs
-
-    def _observations(self, qd, dqd, ddqd) -> np.ndarray:
-        """Per-agent observations (B, N, obs_dim), object frame, scaled to order 1, laid out as
-        :func:`coop_env.layout.obs_layout` (numpy reference of the compiled path)."""
-        B, N = self.num_envs, self.n_fingers
-        th = self.q[:, 2]
-        c, s = np.cos(th), np.sin(th)
-
-        def to_body(x, y):
-            return c * x + s * y, -s * x + c * y
-
-        ex, ey = to_body(self.q[:, 0] - qd[:, 0], self.q[:, 1] - qd[:, 1])
-        evx, evy = to_body(self.v[:, 0] - dqd[:, 0], self.v[:, 1] - dqd[:, 1])
-        vdx, vdy = to_body(dqd[:, 0], dqd[:, 1])
-        adx, ady = to_body(ddqd[:, 0], ddqd[:, 1])
-        shared = np.stack([
-            ex / POS_SCALE, ey / POS_SCALE, wrap_angle(th - qd[:, 2]) / THETA_SCALE,
-            evx / VEL_SCALE, evy / VEL_SCALE, (self.v[:, 2] - dqd[:, 2]) / OMEGA_SCALE,
-            vdx / VEL_SCALE, vdy / VEL_SCALE, dqd[:, 2] / OMEGA_SCALE,
-            adx / ACC_SCALE, ady / ACC_SCALE, ddqd[:, 2] / ACC_SCALE, c, s,
-        ], axis=1)  # (B, OBS_SHARED): pos_err ... heading
-        L = self.obs_layout
-        obs = np.empty((B, N, self.obs_dim), dtype=np.float32)
-        obs[:, :, :OBS_SHARED] = shared[:, None, :]
-        obs[:, :, L.span("contact", "normal")] = self._Lobs[None]
-        obs[:, :, L.agent_id] = self._onehot[None]
-        if "err_integral" in self.memory_channels:
-            obs[:, :, L.err_integral] = self.memory[:, None, :]
-        if "last_force" in self.memory_channels:
-            obs[:, :, L.last_force] = self.forces / self.cfg.force_scale
         return obs
 
     def state(self, env_ids: Any = None) -> np.ndarray:

@@ -10,7 +10,10 @@
   :func:`cone_edge_pair`, :func:`edge_weights_to_force`);
 - the optional memory channels appended to the observation (:data:`MEMORY_CHANNELS`, off by
   default: ``obs_layout(N, memory=...)``, :func:`memory_channels`);
-- the agent names ``finger_0 ... finger_{N-1}`` (:func:`agent_names`) and the info keys.
+- the agent names ``finger_0 ... finger_{N-1}`` (:func:`agent_names`) and the info keys;
+- the scales of the reward's tracking terms (:data:`REWARD_POS_SCALE`, :data:`REWARD_THETA_SCALE`) and
+  the force normaliser of unbounded forces (:data:`UNBOUNDED_FORCE_SCALE`);
+- the slots of Newton's warm start kept per environment (:data:`WARM_START`, ``Solver.cache``).
 
 The compiled helpers (``@njit``, ``inline="always"``) are the ones the step kernels call, so the
 numpy and the compiled paths share one formula.
@@ -34,6 +37,8 @@ __all__ = [
     "ACTION_DIM", "action_to_force", "clip_to_cone", "actions_to_forces", "forces_to_actions",
     "reachable_mu",
     "cone_edge_pair", "edge_weights_to_force", "cone_edges",
+    "REWARD_POS_SCALE", "REWARD_THETA_SCALE", "UNBOUNDED_FORCE_SCALE",
+    "WARM_START_FIELDS", "WARM_START", "WARM_START_DIM", "WARM_VALID", "WARM_TWIST", "WARM_PASS", "N_PASS_TERMS",
 ]
 
 # ---------------------------------------------------------------------- observation scales
@@ -42,6 +47,13 @@ THETA_SCALE = 0.5  # rad
 VEL_SCALE = 0.5  # m/s
 OMEGA_SCALE = 1.0  # rad/s
 ACC_SCALE = 1.0  # m/s^2 and rad/s^2
+
+# ---------------------------------------------------------------------- reward scales (eq. 2's objective)
+#: the tracking terms ``w_pos exp(-|e_p| / REWARD_POS_SCALE) + w_theta exp(-|e_theta| / REWARD_THETA_SCALE)``
+REWARD_POS_SCALE = 0.05  # m
+REWARD_THETA_SCALE = 0.2  # rad
+#: ``F_scale`` of the force term and of ``last_force`` when forces are unbounded (``f_max=None``)
+UNBOUNDED_FORCE_SCALE = 30.0  # N
 
 
 @dataclass(frozen=True)
@@ -267,6 +279,21 @@ def state_table() -> str:
         rows.append(f"| {idx} | `{f.name}` | {f.content} | {f.unit} |")
         i += f.size
     return "\n".join(rows)
+
+
+#: Newton's warm start per environment (``Solver.cache``, (B, WARM_START_DIM); ``physics._integrate_env``),
+#: kept across control steps and zeroed at reset
+WARM_START_FIELDS: tuple[Field, ...] = (
+    Field("valid", 1, "1 once the other slots hold a twist"),
+    Field("twist", 3, "the last evaluated midpoint twist (body frame)", unit="m/s, m/s, rad/s"),
+    Field("cell_pass", 10, "its cell pass: the dissipation terms of `physics._dissipation_terms`"),
+)
+#: the warm-start slots as named slices (``WARM_START.twist``)
+WARM_START = Layout(WARM_START_FIELDS, 1)
+WARM_START_DIM = WARM_START.dim
+#: first slots of the flag, the twist and the cell-pass terms, and the number of those terms (for the kernels)
+WARM_VALID, WARM_TWIST, WARM_PASS = WARM_START.valid.start, WARM_START.twist.start, WARM_START.cell_pass.start
+N_PASS_TERMS = WARM_START.cell_pass.stop - WARM_PASS
 
 
 def memory_table() -> str:

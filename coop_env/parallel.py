@@ -18,50 +18,10 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from .config import EnvConfig, make_config
 from .core import FRICTION_OPTIONS, CoopPushCore
-from .layout import ACTION_DIM, AGENT_INFO_KEYS, INFO_KEYS, agent_names
+from .layout import ACTION_DIM, AGENT_INFO_KEYS, agent_names
+from .views import SingleCoreView, action_box, as_real_array, observation_box
 
-__all__ = [
-    "CoopPushParallelEnv",
-    "parallel_env",
-    "raw_env",
-    "env",
-    "action_box",
-    "observation_box",
-    "as_real_array",
-    "env_info",
-]
-
-#: numpy dtype kinds accepted as actions: signed/unsigned integers and floats (real numbers)
-_REAL_KINDS = frozenset("iuf")
-
-
-def action_box(cfg: EnvConfig, n: int = 1) -> spaces.Box:
-    """The action space of one finger (``n = 1``) or of ``n`` fingers concatenated.
-
-    Normalised mode: ``Box(-1, 1, (2n,))``; ``a0`` -> ``F_n = F_max (a0 + 1) / 2`` and ``a1`` ->
-    ``F_t = a1 mu_f F_n`` (Section II constraints; out-of-range values are clipped). Force mode:
-    ``(F_n, F_t)`` in newtons, ``F_n`` in ``[0, F_max]`` (``inf`` if unbounded), ``F_t`` unbounded
-    (clipped to the friction cone ``|F_t| <= mu_f F_n`` by the simulator)."""
-    if cfg.action_mode == "normalized":
-        return spaces.Box(-1.0, 1.0, (ACTION_DIM * n,), np.float32)
-    hi = np.inf if cfg.f_max is None else cfg.f_max
-    low = np.tile(np.array([0.0, -np.inf], np.float32), n)
-    high = np.tile(np.array([hi, np.inf], np.float32), n)
-    return spaces.Box(low, high, dtype=np.float32)
-
-
-def observation_box(dim: int) -> spaces.Box:
-    return spaces.Box(-np.inf, np.inf, (dim,), np.float32)
-
-
-def env_info(info: dict[str, np.ndarray], b: int = 0) -> dict[str, Any]:
-    """Env ``b``'s entries of the core's step info (:data:`coop_env.layout.INFO_KEYS`): floats
-    for the per-env scalars, the (N,) rows for the per-finger arrays."""
-    out: dict[str, Any] = {}
-    for k in INFO_KEYS:
-        v = info[k]
-        out[k] = float(v[b]) if v.ndim == 1 else v[b]
-    return out
+__all__ = ["CoopPushParallelEnv", "parallel_env", "raw_env", "env"]
 
 
 def _known_options(options: Any) -> dict[str, Any] | None:
@@ -75,65 +35,6 @@ def _known_options(options: Any) -> dict[str, Any] | None:
         warnings.warn(f"reset options {unknown} are not used (ignored); the env reads "
                       f"{sorted(FRICTION_OPTIONS)}", UserWarning, stacklevel=3)
     return {k: v for k, v in options.items() if k in FRICTION_OPTIONS} or None
-
-
-def as_real_array(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """``x`` as a finite real array of ``shape``, else ``TypeError`` (dtype) or ``ValueError``
-    (shape, NaN/inf) naming ``what`` and what was expected. Never copies a float64 array."""
-    if type(x) is np.ndarray:
-        a = x
-    elif isinstance(x, (str, bytes)):
-        a = None
-    else:
-        try:
-            a = np.asarray(x)
-        except (TypeError, ValueError):  # ragged sequences and the like
-            raise ValueError(f"{what}: expected a real numeric array of shape {shape}, got "
-                             f"{x!r}") from None
-    if a is None or a.dtype.kind not in _REAL_KINDS:
-        got = type(x).__name__ if a is None else f"dtype {a.dtype}"
-        raise TypeError(f"{what}: expected a real numeric array of shape {shape}, got {got}")
-    if a.shape != shape:
-        raise ValueError(f"{what}: expected shape {shape}, got {a.shape}")
-    if not np.isfinite(a).all():
-        raise ValueError(f"{what}: expected finite values, got {a.tolist()} (NaN or inf)")
-    return a
-
-
-class SingleCoreView:
-    """``state``, ``render`` and ``close`` shared by the single-environment views of a
-    ``CoopPushCore(num_envs=1)`` (needs ``core``, ``render_mode``, ``_renderer``)."""
-
-    _render_hint = "the constructor"
-
-    def state(self) -> np.ndarray:
-        """Global state ``(state_dim(N),)``, world frame (:func:`coop_env.layout.state_layout`)."""
-        return self.core.state()[0]
-
-    def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws to a pygame window."""
-        if self.render_mode is None:
-            import gymnasium
-
-            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode="
-                                  f"'rgb_array' or 'human' to {self._render_hint}")
-            return None
-        if self._renderer is None:
-            from .render import Renderer
-
-            self._renderer = Renderer(self.core, 0, self.render_mode)
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        """Pickled without the renderer (a window or frame buffer; made again by ``render``)."""
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
 
 
 class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
@@ -198,7 +99,6 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         self.state_space = observation_box(self.core.state_dim)
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._act = np.zeros((1, n, ACTION_DIM))
-        self._normalized = self.core.cfg.action_mode == "normalized"
         self._renderer = None
         self._has_reset = False
         self.observation_spaces = {a: observation_box(self.core.obs_dim) for a in self.possible_agents}
@@ -283,8 +183,8 @@ class CoopPushParallelEnv(SingleCoreView, ParallelEnv):
         """One control period (``control_dt``); returns PettingZoo's five dicts."""
         buf = self._gather(actions)
         core = self.core
-        # _gather validated shape, dtype and finiteness into a float64 buffer: skip core.step's checks
-        obs, r, terminated, truncated, shared = core._advance_one(buf, self._normalized)
+        # _gather validated shape, dtype and finiteness into a float64 buffer: skip the core's checks
+        obs, r, terminated, truncated, shared = core.step_single(buf, checked=True)
         o = obs[0]
         nk, tk = AGENT_INFO_KEYS
         own = zip(shared["normal_forces"].tolist(), shared["tangential_forces"].tolist())

@@ -36,6 +36,8 @@ import numba
 import numpy as np
 from numba import njit
 
+from .layout import N_PASS_TERMS, WARM_PASS, WARM_TWIST, WARM_VALID
+
 if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     # TBB (a dependency where wheels exist), else numba's workqueue; not OpenMP: numba would share
     # torch's libgomp and its spinning workers slow torch 4x on 2 cores (docs/performance.md)
@@ -199,8 +201,8 @@ def _integrate_env(b, state, fr, geo, solver, out):
     ``stick_hull``) on the cells of ``geo`` (``geo.cell_radius = max |r_k|``, the speed scale of
     the stick test). Writes the last step's body-frame friction wrench ``out.fric[b]``, the largest
     friction power over the substeps ``out.power[b]`` and the number of passes over the cells
-    ``out.iters[b]``. ``solver.cache`` (B, 14) holds Newton's warm start (flag, twist, cell-pass
-    terms), zeroed when an env is reset."""
+    ``out.iters[b]``. ``solver.cache`` (B, WARM_START_DIM) holds Newton's warm start (flag, twist, cell-pass
+    terms: the slots of ``layout.WARM_START``), zeroed when an env is reset."""
     q, v, fb = state.q, state.v, out.fb
     mass, inertia, cw, sF, sT, stick = fr.mass, fr.inertia, fr.cw32, fr.sF, fr.sT, fr.stick
     rx, ry, radius = geo.rx32, geo.ry32, geo.cell_radius
@@ -220,11 +222,12 @@ def _integrate_env(b, state, fr, geo, solver, out):
     pmax = -np.inf
     at_rest_inside = _sticks(fb[b, 0], fb[b, 1], fb[b, 2], stick[b])
     # Newton's start: the last evaluated twist and its cell pass, kept across control steps
-    have = cache[b, 0] > 0.0
+    have = cache[b, WARM_VALID] > 0.0
     npass = 0
-    c0, c1, c2 = cache[b, 1], cache[b, 2], cache[b, 3]
-    cdt = (cache[b, 4], cache[b, 5], cache[b, 6], cache[b, 7], cache[b, 8], cache[b, 9],
-           cache[b, 10], cache[b, 11], cache[b, 12], cache[b, 13])
+    c0, c1, c2 = cache[b, WARM_TWIST], cache[b, WARM_TWIST + 1], cache[b, WARM_TWIST + 2]
+    p0 = WARM_PASS  # N_PASS_TERMS == 10 terms of _dissipation_terms
+    cdt = (cache[b, p0], cache[b, p0 + 1], cache[b, p0 + 2], cache[b, p0 + 3], cache[b, p0 + 4], cache[b, p0 + 5],
+           cache[b, p0 + 6], cache[b, p0 + 7], cache[b, p0 + 8], cache[b, p0 + 9])
     sub_left = n_sub
     split_left = 0
     hs = h
@@ -300,12 +303,12 @@ def _integrate_env(b, state, fr, geo, solver, out):
     power[b] = pmax
     iters[b] = npass
     if have:
-        cache[b, 0] = 1.0
-        cache[b, 1] = c0
-        cache[b, 2] = c1
-        cache[b, 3] = c2
-        for j in range(10):
-            cache[b, 4 + j] = cdt[j]
+        cache[b, WARM_VALID] = 1.0
+        cache[b, WARM_TWIST] = c0
+        cache[b, WARM_TWIST + 1] = c1
+        cache[b, WARM_TWIST + 2] = c2
+        for j in range(N_PASS_TERMS):
+            cache[b, WARM_PASS + j] = cdt[j]
 
 
 @njit(cache=True, error_model="numpy", fastmath=True)

@@ -9,7 +9,7 @@ built once by the core): :class:`State`, :class:`Friction`, :class:`Geometry`, :
 
 Written with numba because at B = 1 the ~40 small numpy operations of the same arithmetic cost
 about 100 us per step, several times the physics; ``trajectories.evaluate`` and
-``CoopPushCore._observations`` hold the numpy reference these kernels are tested against.
+``tests/numpy_reference.py`` hold the numpy reference these kernels are tested against.
 """
 
 from __future__ import annotations
@@ -21,7 +21,15 @@ import numpy as np
 from numba import njit, prange
 
 from .friction import GRAVITY, fit_field, uniform_loads
-from .layout import ERR_ENTRIES, OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
+from .layout import (
+    ERR_ENTRIES,
+    OBS_BASE,
+    OBS_SHARED,
+    REWARD_POS_SCALE,
+    REWARD_THETA_SCALE,
+    action_to_force,
+    clip_to_cone,
+)
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction
 from .rng import box_muller, draw_stream
@@ -47,7 +55,7 @@ Friction = namedtuple("Friction", ["mass", "inertia", "mu", "mu_f_true", "sF", "
 Geometry = namedtuple("Geometry", ["px", "py", "rx32", "ry32", "r", "inv_r", "areas", "vx", "vy", "body_radius",
                                    "cell_radius", "W", "Lobs", "body_mass", "body_inertia", "mu_f"])
 #: physics step h, substeps per control step, smoothing l^2, regularisation eps^2, Newton's limits and
-#: its warm-start cache (B, 14)
+#: its warm-start cache (B, layout.WARM_START_DIM), slots named by ``layout.WARM_START``
 Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache"])
 #: action bound and mapping, control period, episode length, termination, reward weights (4,),
 #: force normaliser, observation scales (5,); the memory channels: control_dt / tau of ``err_integral``
@@ -140,7 +148,7 @@ def _post_env(b, state, geo, task, out):
     term = not finite
     if task.use_term and (e > task.term_pos or abs(et) > task.term_theta):
         term = True
-    r = (weights[0] * math.exp(-e / 0.05) + weights[1] * math.exp(-abs(et) / 0.2)
+    r = (weights[0] * math.exp(-e / REWARD_POS_SCALE) + weights[1] * math.exp(-abs(et) / REWARD_THETA_SCALE)
          - weights[2] * m / task.force_scale)
     if term:
         r -= weights[3]

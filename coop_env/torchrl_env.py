@@ -36,7 +36,7 @@ from torchrl.envs import EnvBase
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
 from .layout import agent_names
-from .parallel import action_box
+from .views import action_box
 
 #: the agent group's name (one group: every finger runs the same kind of policy)
 GROUP = "fingers"

@@ -18,7 +18,7 @@ from gymnasium.vector.utils import batch_space
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
 from .layout import ACTION_DIM, INFO_KEYS
-from .parallel import action_box, as_real_array, observation_box
+from .views import action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushVectorEnv"]
 

@@ -3,6 +3,7 @@ pressure draws."""
 
 import numpy as np
 import pytest
+from numpy_reference import post_step
 
 from coop_env import CoopPushCore
 
@@ -17,7 +18,7 @@ def test_compiled_post_step_matches_numpy_reference(B, task):
     rng = np.random.default_rng(0)
     for _ in range(60):
         obs, rew, term, trunc, info = core.step(rng.uniform(-1, 1, (B, 3, 2)))
-        obs2, rew2, term2, trunc2, info2 = core._post_step()
+        obs2, rew2, term2, trunc2, info2 = post_step(core)
         np.testing.assert_allclose(obs, obs2, rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(rew, rew2, rtol=1e-10, atol=1e-10)
         np.testing.assert_array_equal(term, term2)
@@ -52,6 +53,37 @@ def test_pressure_draws_are_nonnegative_with_centre_where_asked(preset):
         assert np.linalg.norm(cop, axis=1).max() <= 0.2 * core.body.radius + 1e-9
         assert np.linalg.norm(cop, axis=1).max() > 0.05 * core.body.radius
     assert core.mu.min() >= 0.3 and core.mu.max() <= 0.7
+
+
+def test_step_single_is_step_of_a_single_env_with_scalars():
+    a, b = CoopPushCore(1, task="hold", preset="hard", max_cycles=9), CoopPushCore(1, task="hold", preset="hard",
+                                                                                  max_cycles=9)
+    with pytest.raises(ValueError, match="reset"):
+        a.step_single(np.zeros((1, 3, 2)))
+    a.reset(seed=3)
+    b.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for k in range(12):
+        act = rng.uniform(-1.2, 1.2, (1, 3, 2))
+        o1, r1, te1, tr1, i1 = a.step_single(act, checked=k % 2 == 1)
+        o2, r2, te2, tr2, i2 = b.step(act)
+        np.testing.assert_array_equal(o1, o2)
+        assert (type(r1), type(te1), type(tr1)) == (float, bool, bool)
+        assert (r1, te1, tr1) == (r2[0], te2[0], tr2[0]) and a.done[0] == b.done[0]
+        assert i1.keys() == i2.keys()
+        for key, val in i1.items():
+            np.testing.assert_array_equal(val, i2[key][0])
+        assert not np.shares_memory(o1, a.step_single(act)[0])  # a fresh array each call
+        b.step(act)
+        if a.done[0]:
+            a.reset()
+            b.reset()
+    with pytest.raises(ValueError, match="finite"):
+        a.step_single(np.full((1, 3, 2), np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        a.step_single(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="num_envs=1"):
+        CoopPushCore(2).step_single(np.zeros((2, 3, 2)))
 
 
 def test_force_mode_clips_to_cone_and_limits():

@@ -74,6 +74,28 @@ def test_action_mapping_is_the_simulators_and_inverts(mode: str) -> None:
         L.actions_to_forces(np.zeros((3, 3)), cfg)
 
 
+def test_warm_start_slots_and_reward_scales_are_the_kernels() -> None:
+    core = CoopPushCore(num_envs=4, task="line", preset="pressure")
+    assert core._newton_cache.shape == (4, L.WARM_START_DIM) == (4, 14)
+    assert [L.WARM_START[n] for n in L.WARM_START.names] == [slice(0, 1), slice(1, 4), slice(4, 14)]
+    core.reset(seed=0)
+    for _ in range(20):  # pushed hard enough to slide: Newton runs and keeps its start
+        core.step(np.tile([[1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]], (4, 1, 1)))
+    ws = core._newton_cache
+    np.testing.assert_array_equal(ws[:, L.WARM_START.valid], 1.0)
+    assert (np.abs(ws[:, L.WARM_START.twist]).sum(1) > 0).all()
+    core.reset(env_ids=[2])
+    np.testing.assert_array_equal(ws[2], 0.0)
+    # the reward's tracking terms use the named scales (zero force weight, no termination)
+    core = CoopPushCore(num_envs=3, reward_weights={"force": 0.0}, termination=None)
+    core.reset(seed=1)
+    _, reward, *_ = core.step(np.zeros((3, 3, 2)))
+    ep, eth = core.errors()
+    tracking = np.exp(-ep / L.REWARD_POS_SCALE) + 0.5 * np.exp(-np.abs(eth) / L.REWARD_THETA_SCALE)
+    np.testing.assert_allclose(reward, tracking, rtol=1e-12)
+    assert make_config(f_max=None, action_mode="force").force_scale == L.UNBOUNDED_FORCE_SCALE
+
+
 def test_cone_edges() -> None:
     g = coop_env.make_grasp(coop_env.paper_triangle(), None)
     E = L.cone_edges(g.W, 0.8)

@@ -78,3 +78,24 @@ def test_layering_coop_env_then_baselines_then_train():
         assert not {"baselines", "train"} & _imported_packages(path), path.name
     for path in sorted((ROOT / "baselines").rglob("*.py")):
         assert "train" not in _imported_packages(path), path.name
+
+
+def _relative_imports(path: Path) -> set[str]:
+    """The sibling modules ``path`` imports (``from .x import ...``), anywhere in the file."""
+    return {node.module for node in ast.walk(ast.parse(path.read_text(), str(path)))
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module}
+
+
+def test_views_share_helpers_through_views_not_the_pettingzoo_module():
+    from coop_env import centralized, parallel, views
+
+    for name in views.__all__:  # one object, used by every view
+        assert getattr(parallel, name, getattr(views, name)) is getattr(views, name)
+        assert getattr(centralized, name, getattr(views, name)) is getattr(views, name)
+    for module in ("centralized", "vector", "torchrl_env"):
+        imported = _relative_imports(ROOT / "coop_env" / f"{module}.py")
+        assert "views" in imported and "parallel" not in imported, module
+    # no view reaches into the core's private methods
+    for module in ("parallel", "centralized", "vector", "torchrl_env", "views"):
+        text = (ROOT / "coop_env" / f"{module}.py").read_text()
+        assert "core._" not in text and "core()._" not in text, module
