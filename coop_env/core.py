@@ -14,8 +14,8 @@ import numpy as np
 
 from . import trajectories as traj
 from .config import EnvConfig, make_config
-from .friction import PressureField, polygon_quadrature
-from .friction_params import FRICTION_OPTIONS, FrictionParams
+from .friction import polygon_quadrature
+from .friction_params import FRICTION_OPTIONS, FrictionParams, PressureFields
 from .jit import entry_point
 from .layout import (
     ACC_SCALE,
@@ -37,15 +37,21 @@ from .task_kernels import (
     PARALLEL_MIN_BATCH,
     Friction,
     Geometry,
+    Memory,
     Outputs,
     Solver,
     State,
     Streams,
     TaskSpec,
+    post_memory_parallel,
+    post_memory_serial,
     post_parallel,
     post_serial,
+    reset_memory,
     reset_parallel,
     reset_serial,
+    step_memory_parallel,
+    step_memory_serial,
     step_parallel,
     step_serial,
 )
@@ -56,20 +62,6 @@ NEWTON_MAX_ITER = 40
 NEWTON_TOL = 1e-14  # Newton decrement^2 (kg m^2/s^2); looser biases the velocity (1e-10: mm drift in 2 s)
 
 __all__ = ["CoopPushCore", "wrap_angle", "STATE_BASE", "FRICTION_OPTIONS"]
-
-
-class _Fields:
-    """Read-only sequence of the envs' pressure fields (for rendering and tests)."""
-
-    def __init__(self, core: CoopPushCore):
-        self._core = core
-
-    def __len__(self) -> int:
-        return self._core.num_envs
-
-    def __getitem__(self, i: int) -> PressureField:
-        c = self._core
-        return PressureField(c._coef[i].copy(), c._lam[i].copy(), c.body.radius)
 
 
 def _check_seed(seed: Any) -> None:
@@ -128,6 +120,10 @@ class CoopPushCore(FrictionParams):
         self.memory_channels = memory_channels(cfg.memory)
         self.obs_layout, self.state_layout = obs_layout(N, cfg.memory), state_layout(N, cfg.memory)
         self.obs_dim, self.state_dim = self.obs_layout.dim, self.state_layout.dim
+        # the kernels (serial, threaded) of a step and of the observations: with the memory channels or without
+        mem = bool(self.memory_channels)
+        self._step_kernels = (step_memory_serial, step_memory_parallel) if mem else (step_serial, step_parallel)
+        self._post_kernels = (post_memory_serial, post_memory_parallel) if mem else (post_serial, post_parallel)
         # state
         self.q = np.zeros((B, 3))
         self.v = np.zeros((B, 3))
@@ -154,7 +150,7 @@ class CoopPushCore(FrictionParams):
         self._mu_f_scale = np.ones(B)
         self._mass_scale = np.ones(B)
         #: the pressure field of each env (``fields[i]``), built on demand from its parameters
-        self.fields = _Fields(self)
+        self.fields = PressureFields(self)
         self._stick = np.zeros((B, 6))
         self._newton_cache = np.zeros((B, WARM_START_DIM))  # Newton's warm start (layout.WARM_START)
         self._last_obs: np.ndarray | None = None  # observations of the last step or reset
@@ -215,10 +211,11 @@ class CoopPushCore(FrictionParams):
         tau = (cfg.memory or {}).get("integral_tau")
         at = {name: L[name].start if name in self.memory_channels else -1 for name in ("err_integral", "last_force")}
         self._spec = TaskSpec(self._f_max, float(cfg.control_dt), int(cfg.max_cycles), self._use_term, self._term[0],
-                              self._term[1], self._weights, float(cfg.force_scale), self._obs_scales,
-                              0.0 if tau is None else float(cfg.control_dt) / float(tau), at["err_integral"],
-                              at["last_force"])
-        self._state = State(self.q, self.v, self.t, self.steps, self.params, self.forces, self.done, self.memory)
+                              self._term[1], self._weights, float(cfg.force_scale), self._obs_scales)
+        # the memory kernels' extra argument; none for the default kernels
+        self._mem = (Memory(self.memory, 0.0 if tau is None else float(cfg.control_dt) / float(tau),
+                            at["err_integral"], at["last_force"]),) if self.memory_channels else ()
+        self._state = State(self.q, self.v, self.t, self.steps, self.params, self.forces, self.done)
         self._fr = Friction(self.mass, self.inertia, self.mu, self.mu_f_true, self.sF, self.sT, self._mu_f_scale,
                             self._mass_scale, self.cw, self._cw32, self._coef, self._lam, self._centre, self._stick)
         self._solver = Solver(float(cfg.physics_dt), int(cfg.n_substeps), self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER,
@@ -279,6 +276,8 @@ class CoopPushCore(FrictionParams):
             ids, Streams(self._rng_keys, self._rng_ctr), self._pv, self._geo, self._state, self._fr, self._solver,
             u_traj, bad)
         traj.sample_batch(self._task, ids, u_traj, self.params, self.q)
+        if self._mem:
+            self._call(reset_memory, ids, *self._mem)
         if opts:
             self._set_friction(ids, opts, bad)
         if bad.any():
@@ -286,8 +285,8 @@ class CoopPushCore(FrictionParams):
         if self._last_obs is not None and n < self.num_envs // 4:
             # partial reset: the other rows are those the last step returned
             obs = self._last_obs.copy()
-            self._call(post_parallel if n >= 1024 else post_serial, ids, self._state, self._geo, self._spec,
-                       self._outputs(self.num_envs, obs))
+            self._call(self._post_kernels[n >= 1024], ids, self._state, self._geo, self._spec,
+                       self._outputs(self.num_envs, obs), *self._mem)
         else:
             obs = self.observations()
         self._last_obs = obs
@@ -388,8 +387,8 @@ class CoopPushCore(FrictionParams):
             raise ValueError("CoopPushCore.step() called before reset(); call reset() first")
         B = self.num_envs
         out = self._outputs(B)
-        self._call(step_parallel if B >= PARALLEL_MIN_BATCH else step_serial,
-            a, normalized, self._state, self._fr, self._geo, self._solver, self._spec, out)
+        self._call(self._step_kernels[B >= PARALLEL_MIN_BATCH],
+            a, normalized, self._state, self._fr, self._geo, self._solver, self._spec, out, *self._mem)
         obs, reward, terminated, truncated = out.obs, out.reward, out.terminated, out.truncated
         ep, eth, maxfn, forces = out.ep, out.eth, out.maxfn, self.forces
         np.logical_or(terminated, truncated, out=self.done)
@@ -416,7 +415,8 @@ class CoopPushCore(FrictionParams):
         out = self._scratch
         if out is None:
             out = self._scratch = self._outputs(1)
-        self._call(step_serial, a, self._normalized, self._state, self._fr, self._geo, self._solver, self._spec, out)
+        self._call(self._step_kernels[0], a, self._normalized, self._state, self._fr, self._geo, self._solver,
+                   self._spec, out, *self._mem)
         obs = self._last_obs = out.obs.copy()
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         self.done[0] = terminated or truncated
@@ -447,10 +447,9 @@ class CoopPushCore(FrictionParams):
         """Per-agent observations (B, N, obs_dim) of the current state (compiled path)."""
         B = self.num_envs
         out = self._outputs(B)
-        self._call(post_parallel if B >= PARALLEL_MIN_BATCH else post_serial, np.arange(B), self._state, self._geo,
-                   self._spec, out)
-        obs = out.obs
-        return obs
+        self._call(self._post_kernels[B >= PARALLEL_MIN_BATCH], np.arange(B), self._state, self._geo,
+                   self._spec, out, *self._mem)
+        return out.obs
 
     def state(self, env_ids: Any = None) -> np.ndarray:
         """Global state (B, state_dim), world frame: ``X, Y, theta, Xdot, Ydot, thetadot``, the

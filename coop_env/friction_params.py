@@ -11,9 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from .friction import PressureField
 from .task_kernels import fit_fields, set_friction
 
-__all__ = ["FRICTION_OPTIONS", "FrictionParams"]
+__all__ = ["FRICTION_OPTIONS", "FrictionParams", "PressureFields"]
 
 #: the friction parameters ``reset(options=...)`` sets and ``friction_params()`` reads: key -> meaning, range
 FRICTION_OPTIONS: dict[str, str] = {
@@ -115,3 +116,17 @@ class FrictionParams:
         vals = np.stack([cur["mu"], cur["force_scale"], cur["torque_scale"], cur["mu_f_scale"],
                          cur["mass_scale"], cur["pressure_centre"][:, 0], cur["pressure_centre"][:, 1]], axis=1)
         set_friction(ids, vals, loads, coef, lam, self._geo, self._fr, bad)
+
+
+class PressureFields:
+    """Read-only sequence of the envs' pressure fields (for rendering and tests)."""
+
+    def __init__(self, core: Any):
+        self._core = core
+
+    def __len__(self) -> int:
+        return self._core.num_envs
+
+    def __getitem__(self, i: int) -> PressureField:
+        c = self._core
+        return PressureField(c._coef[i].copy(), c._lam[i].copy(), c.body.radius)

@@ -197,8 +197,7 @@ def memory_channels(memory: Any = None) -> tuple[str, ...]:
         unknown = sorted(set(memory) - options)
         if unknown:
             raise ValueError(f"memory: unknown options {unknown}; allowed {sorted(options)}")
-        return tuple(c.field.name for c in MEMORY_CHANNELS
-                     if memory.get(c.option) is not None and memory.get(c.option) is not False)
+        return tuple(c.field.name for c in MEMORY_CHANNELS if memory.get(c.option) not in (None, False))
     if isinstance(memory, str):
         memory = (memory,)
     names = tuple(memory)

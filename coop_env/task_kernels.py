@@ -41,9 +41,13 @@ _ERR0, _N_ERR = ERR_ENTRIES.start, ERR_ENTRIES.stop - ERR_ENTRIES.start  # the e
 PARALLEL_MIN_BATCH = 64
 
 #: the batched episode state (B, ...): pose q and world velocity v (X, Y, theta), time, control
-#: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done, and the
-#: stored memory channels (B, 3) (``err_integral`` as z / tau; (B, 0) when off)
-State = namedtuple("State", ["q", "v", "t", "steps", "params", "forces", "done", "memory"])
+#: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done
+State = namedtuple("State", ["q", "v", "t", "steps", "params", "forces", "done"])
+#: the memory channels' state and parameters (a configuration with ``memory`` only): the stored values
+#: (B, 3) (``err_integral`` as z / tau), control_dt / tau, and the observation index of ``err_integral`` and
+#: of ``last_force`` (-1: off; ``layout.obs_layout``). Its own bundle, so the default kernels' arguments are
+#: those of a configuration without memory
+Memory = namedtuple("Memory", ["values", "rate", "integral_at", "force_at"])
 #: the hidden friction of each env: mass, inertia, table mu, true finger mu_f, scales s_F, s_T and the
 #: finger-friction/mass scales (B,); cell weights c_k = mu p_k (B, K) (float64 and the float32 copy
 #: the solver reads), field coefficients (B, 5), tilt (B, 2), centre of pressure (B, 2), hull (B, 6)
@@ -58,10 +62,9 @@ Geometry = namedtuple("Geometry", ["px", "py", "rx32", "ry32", "r", "inv_r", "ar
 #: its warm-start cache (B, layout.WARM_START_DIM), slots named by ``layout.WARM_START``
 Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache"])
 #: action bound and mapping, control period, episode length, termination, reward weights (4,),
-#: force normaliser, observation scales (5,); the memory channels: control_dt / tau of ``err_integral``
-#: and the observation index of ``err_integral`` and of ``last_force`` (-1: off; ``layout.obs_layout``)
+#: force normaliser, observation scales (5,)
 TaskSpec = namedtuple("TaskSpec", ["f_max", "control_dt", "max_cycles", "use_term", "term_pos", "term_theta",
-                                   "weights", "force_scale", "scales", "memory_rate", "integral_at", "force_at"])
+                                   "weights", "force_scale", "scales"])
 #: per-call results: body wrench fb (B, 3), observations (B, N, obs_dim) float32, reward, flags, errors,
 #: max normal force (B,), the reference (B, 3) x 3, friction wrench (B, 3), power (B,), cell passes (B,)
 Outputs = namedtuple("Outputs", ["fb", "obs", "reward", "terminated", "truncated", "ep", "eth", "maxfn", "qd", "dqd",
@@ -198,15 +201,15 @@ def _post_env(b, state, geo, task, out):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _memory_env(b, advance, state, task, out):
+def _memory_env(b, advance, mem, state, task, out):
     """The memory channels of env ``b``'s observations (``layout.MEMORY_CHANNELS``), after
     :func:`_post_env`: ``err_integral`` (advanced one control period when ``advance``:
     ``z <- z + dt (e - z / tau)`` on the observed ``pos_err``, ``theta_err``, kept as ``z / tau``) and
     every finger's own ``last_force`` ``(F_n, F_t) / F_scale``."""
-    obs, ia, fa = out.obs, task.integral_at, task.force_at
+    obs, ia, fa = out.obs, mem.integral_at, mem.force_at
     N = obs.shape[1]
     if ia >= 0:
-        m, e, rate = state.memory[b], obs[b, 0], task.memory_rate
+        m, e, rate = mem.values[b], obs[b, 0], mem.rate
         for k in range(_N_ERR):
             if advance:
                 m[k] += rate * (e[_ERR0 + k] - m[k])
@@ -224,14 +227,12 @@ def post_parallel(ids, state, geo, task, out):
     """:func:`_post_env` for the envs ``ids`` (threaded)."""
     for j in prange(ids.shape[0]):
         _post_env(ids[j], state, geo, task, out)
-        _memory_env(ids[j], False, state, task, out)
 
 
 @njit(cache=True, error_model="numpy")
 def post_serial(ids, state, geo, task, out):
     for j in range(ids.shape[0]):
         _post_env(ids[j], state, geo, task, out)
-        _memory_env(ids[j], False, state, task, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -243,7 +244,6 @@ def _step_env(b, actions, normalized, state, fr, geo, solver, task, out):
     state.t[b] += task.control_dt
     state.steps[b] += 1
     _post_env(b, state, geo, task, out)
-    _memory_env(b, True, state, task, out)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -258,6 +258,43 @@ def step_parallel(actions, normalized, state, fr, geo, solver, task, out):
 def step_serial(actions, normalized, state, fr, geo, solver, task, out):
     for b in range(actions.shape[0]):
         _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+
+
+# the twins with the memory channels (a configuration with ``memory``): the step and post kernels above plus
+# :func:`_memory_env`, so the default configuration runs the kernels above unchanged
+@njit(cache=True, error_model="numpy", parallel=True)
+def post_memory_parallel(ids, state, geo, task, out, mem):
+    for j in prange(ids.shape[0]):
+        _post_env(ids[j], state, geo, task, out)
+        _memory_env(ids[j], False, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy")
+def post_memory_serial(ids, state, geo, task, out, mem):
+    for j in range(ids.shape[0]):
+        _post_env(ids[j], state, geo, task, out)
+        _memory_env(ids[j], False, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def step_memory_parallel(actions, normalized, state, fr, geo, solver, task, out, mem):
+    for b in prange(actions.shape[0]):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+        _memory_env(b, True, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy")
+def step_memory_serial(actions, normalized, state, fr, geo, solver, task, out, mem):
+    for b in range(actions.shape[0]):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+        _memory_env(b, True, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_memory(ids, mem):
+    """The memory channels of the envs ``ids`` at the start of their episodes: zero."""
+    for j in range(ids.shape[0]):
+        mem.values[ids[j], :] = 0.0
 
 
 #: stream layout of one reset: trajectory and friction uniforms, then Box-Muller pairs for the normals
@@ -305,7 +342,6 @@ def _reset_env(j, i, rng, pv, geo, state, fr, solver, u_traj, bad):
     state.steps[i] = 0
     state.forces[i] = 0.0
     state.done[i] = False
-    state.memory[i, :] = 0.0
     solver.cache[i, :] = 0.0
 
 
