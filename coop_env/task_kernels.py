@@ -9,7 +9,7 @@ built once by the core): :class:`State`, :class:`Friction`, :class:`Geometry`, :
 
 Written with numba because at B = 1 the ~40 small numpy operations of the same arithmetic cost
 about 100 us per step, several times the physics; ``trajectories.evaluate`` and
-``CoopPushCore._observations`` hold the numpy reference these kernels are tested against.
+``tests/numpy_reference.py`` hold the numpy reference these kernels are tested against.
 """
 
 from __future__ import annotations
@@ -21,19 +21,33 @@ import numpy as np
 from numba import njit, prange
 
 from .friction import GRAVITY, fit_field, uniform_loads
-from .layout import OBS_BASE, OBS_SHARED, action_to_force, clip_to_cone
+from .layout import (
+    ERR_ENTRIES,
+    OBS_BASE,
+    OBS_SHARED,
+    REWARD_POS_SCALE,
+    REWARD_THETA_SCALE,
+    action_to_force,
+    clip_to_cone,
+)
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction
 from .rng import box_muller, draw_stream
 from .trajectories import AMP, C0, C1, FREQ, N_DRAWS, N_SIN, PHASE, T_BLEND, D
 
 PI = math.pi
+_ERR0, _N_ERR = ERR_ENTRIES.start, ERR_ENTRIES.stop - ERR_ENTRIES.start  # the entries err_integral integrates
 #: threaded kernels from this batch size on (below it starting the pool costs more than it saves)
 PARALLEL_MIN_BATCH = 64
 
 #: the batched episode state (B, ...): pose q and world velocity v (X, Y, theta), time, control
 #: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done
 State = namedtuple("State", ["q", "v", "t", "steps", "params", "forces", "done"])
+#: the memory channels' state and parameters (a configuration with ``memory`` only): the stored values
+#: (B, 3) (``err_integral`` as z / tau), control_dt / tau, and the observation index of ``err_integral`` and
+#: of ``last_force`` (-1: off; ``layout.obs_layout``). Its own bundle, so the default kernels' arguments are
+#: those of a configuration without memory
+Memory = namedtuple("Memory", ["values", "rate", "integral_at", "force_at"])
 #: the hidden friction of each env: mass, inertia, table mu, true finger mu_f, scales s_F, s_T and the
 #: finger-friction/mass scales (B,); cell weights c_k = mu p_k (B, K) (float64 and the float32 copy
 #: the solver reads), field coefficients (B, 5), tilt (B, 2), centre of pressure (B, 2), hull (B, 6)
@@ -45,7 +59,7 @@ Friction = namedtuple("Friction", ["mass", "inertia", "mu", "mu_f_true", "sF", "
 Geometry = namedtuple("Geometry", ["px", "py", "rx32", "ry32", "r", "inv_r", "areas", "vx", "vy", "body_radius",
                                    "cell_radius", "W", "Lobs", "body_mass", "body_inertia", "mu_f"])
 #: physics step h, substeps per control step, smoothing l^2, regularisation eps^2, Newton's limits and
-#: its warm-start cache (B, 14)
+#: its warm-start cache (B, layout.WARM_START_DIM), slots named by ``layout.WARM_START``
 Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache"])
 #: action bound and mapping, control period, episode length, termination, reward weights (4,),
 #: force normaliser, observation scales (5,)
@@ -137,7 +151,7 @@ def _post_env(b, state, geo, task, out):
     term = not finite
     if task.use_term and (e > task.term_pos or abs(et) > task.term_theta):
         term = True
-    r = (weights[0] * math.exp(-e / 0.05) + weights[1] * math.exp(-abs(et) / 0.2)
+    r = (weights[0] * math.exp(-e / REWARD_POS_SCALE) + weights[1] * math.exp(-abs(et) / REWARD_THETA_SCALE)
          - weights[2] * m / task.force_scale)
     if term:
         r -= weights[3]
@@ -186,6 +200,28 @@ def _post_env(b, state, geo, task, out):
             o[OBS_BASE + k] = 1.0 if k == i else 0.0
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _memory_env(b, advance, mem, state, task, out):
+    """The memory channels of env ``b``'s observations (``layout.MEMORY_CHANNELS``), after
+    :func:`_post_env`: ``err_integral`` (advanced one control period when ``advance``:
+    ``z <- z + dt (e - z / tau)`` on the observed ``pos_err``, ``theta_err``, kept as ``z / tau``) and
+    every finger's own ``last_force`` ``(F_n, F_t) / F_scale``."""
+    obs, ia, fa = out.obs, mem.integral_at, mem.force_at
+    N = obs.shape[1]
+    if ia >= 0:
+        m, e, rate = mem.values[b], obs[b, 0], mem.rate
+        for k in range(_N_ERR):
+            if advance:
+                m[k] += rate * (e[_ERR0 + k] - m[k])
+            for i in range(N):
+                obs[b, i, ia + k] = m[k]
+    if fa >= 0:
+        forces, fs = state.forces, task.force_scale
+        for i in range(N):
+            obs[b, i, fa] = forces[b, i, 0] / fs
+            obs[b, i, fa + 1] = forces[b, i, 1] / fs
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def post_parallel(ids, state, geo, task, out):
     """:func:`_post_env` for the envs ``ids`` (threaded)."""
@@ -222,6 +258,43 @@ def step_parallel(actions, normalized, state, fr, geo, solver, task, out):
 def step_serial(actions, normalized, state, fr, geo, solver, task, out):
     for b in range(actions.shape[0]):
         _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+
+
+# the twins with the memory channels (a configuration with ``memory``): the step and post kernels above plus
+# :func:`_memory_env`, so the default configuration runs the kernels above unchanged
+@njit(cache=True, error_model="numpy", parallel=True)
+def post_memory_parallel(ids, state, geo, task, out, mem):
+    for j in prange(ids.shape[0]):
+        _post_env(ids[j], state, geo, task, out)
+        _memory_env(ids[j], False, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy")
+def post_memory_serial(ids, state, geo, task, out, mem):
+    for j in range(ids.shape[0]):
+        _post_env(ids[j], state, geo, task, out)
+        _memory_env(ids[j], False, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def step_memory_parallel(actions, normalized, state, fr, geo, solver, task, out, mem):
+    for b in prange(actions.shape[0]):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+        _memory_env(b, True, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy")
+def step_memory_serial(actions, normalized, state, fr, geo, solver, task, out, mem):
+    for b in range(actions.shape[0]):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+        _memory_env(b, True, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_memory(ids, mem):
+    """The memory channels of the envs ``ids`` at the start of their episodes: zero."""
+    for j in range(ids.shape[0]):
+        mem.values[ids[j], :] = 0.0
 
 
 #: stream layout of one reset: trajectory and friction uniforms, then Box-Muller pairs for the normals

@@ -17,8 +17,8 @@ from gymnasium.vector.utils import batch_space
 
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
-from .layout import ACTION_DIM, INFO_KEYS, obs_dim
-from .parallel import action_box, as_real_array, observation_box
+from .layout import ACTION_DIM, INFO_KEYS
+from .views import action_box, as_real_array, observation_box
 
 __all__ = ["CoopPushVectorEnv"]
 
@@ -70,7 +70,7 @@ class CoopPushVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / cfg.control_dt,
                          "autoreset_mode": mode}
         self.render_mode = cfg.render_mode
-        self.single_observation_space = observation_box(n * obs_dim(n))
+        self.single_observation_space = observation_box(n * self.core.obs_dim)
         self.single_action_space = action_box(cfg, n)
         self.observation_space = batch_space(self.single_observation_space, B)
         self.action_space = batch_space(self.single_action_space, B)
@@ -200,6 +200,12 @@ class CoopPushVectorEnv(VectorEnv):
                 self._renderers[i] = Renderer(self.core, i, self.render_mode)
             frames.append(self._renderers[i].render())
         return None if self.render_mode == "human" else tuple(frames)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the renderers (made again by ``render``)."""
+        state = self.__dict__.copy()
+        state["_renderers"] = {}
+        return state
 
     def close_extras(self, **kwargs: Any) -> None:
         for r in getattr(self, "_renderers", {}).values():  # also after a failed __init__

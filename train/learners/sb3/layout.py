@@ -25,7 +25,7 @@ from functools import cached_property
 import numpy as np
 from gymnasium import spaces
 
-from coop_env.layout import obs_dim, state_dim
+from coop_env.layout import memory_channels, obs_dim, state_dim
 from train.config.settings import ACTIONS, TrainConfig
 
 __all__ = ["SlotLayout", "WRENCH_DIM"]
@@ -41,6 +41,13 @@ class SlotLayout:
     mode: str
     n_fingers: int
     action: str = "finger"
+    #: the memory channels of the environment's observation (``coop_env.layout.memory_channels``)
+    memory: tuple[str, ...] = ()
+
+    @classmethod
+    def of(cls, mode: str, config, action: str = "finger") -> SlotLayout:
+        """The layout of ``mode`` for an ``EnvConfig`` (its fingers and memory channels)."""
+        return cls(mode, config.n_fingers, action, memory_channels(config.memory))
 
     def __post_init__(self) -> None:
         if self.mode not in TrainConfig.MODES:
@@ -53,13 +60,13 @@ class SlotLayout:
 
     @cached_property
     def obs_dim(self) -> int:
-        """One agent's observation (``18 + N``)."""
-        return obs_dim(self.n_fingers)
+        """One agent's observation (``18 + N``, plus the memory channels)."""
+        return obs_dim(self.n_fingers, self.memory)
 
     @cached_property
     def state_dim(self) -> int:
-        """The global state (``16 + 2 N``)."""
-        return state_dim(self.n_fingers)
+        """The global state (``16 + 2 N``, plus the memory channels it carries)."""
+        return state_dim(self.n_fingers, self.memory)
 
     @cached_property
     def slots_per_env(self) -> int:

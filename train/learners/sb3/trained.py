@@ -45,7 +45,7 @@ class TrainedPolicy:
         self.net = net
         self.mode = mode
         self.config = config
-        self.layout = SlotLayout(mode, config.n_fingers, self.action)
+        self.layout = SlotLayout.of(mode, config, self.action)
         self.num_envs = int(num_envs)
         self.n_agents = config.n_fingers
         self.agents = agent_names(self.n_agents)

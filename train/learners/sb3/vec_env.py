@@ -97,7 +97,7 @@ class CoopPushVecEnv(VecEnv):
         if cfg.action_mode != "normalized":
             raise ValueError(f"the SB3 adapter needs action_mode='normalized' (actions in [-1, 1]), got "
                              f"action_mode={cfg.action_mode!r}")
-        self.layout = layout = SlotLayout(mode, cfg.n_fingers, self.action)
+        self.layout = layout = SlotLayout.of(mode, cfg, self.action)
         self.cfg = cfg
         self.mode = mode
         self.core = CoopPushCore(int(num_envs), config=cfg)
