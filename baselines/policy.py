@@ -26,6 +26,9 @@ baseline's default rho.
 No wind-up: whenever the coordination flags a wrench as unreachable (finite ``f_max``), the
 adaptation of that environment is frozen for the step (``anti_windup=True``, the default).
 
+The oracle evaluates the true friction at the mean twist of the coming control period (the current
+twist plus half a period of the commanded acceleration), not at the current twist, where an object at
+rest would get no friction feedforward (:meth:`PlannerPolicy._mid_twist`).
 The oracle's LP uses the finger cone the action space can apply (:func:`coop_env.layout.reachable_mu`):
 the true ``mu_f``, capped at the nominal one in the normalised action mode, whose ``a1`` scales the
 nominal cone.
@@ -275,7 +278,7 @@ class PlannerPolicy:
             raise ValueError(f"state must have shape ({self.num_envs}, {L.dim}), got {s.shape}")
         q, v, qd, dqd, ddqd = s[:, L.pose], s[:, L.vel], s[:, L.ref_pose], s[:, L.ref_vel], s[:, L.ref_acc]
         if self.oracle:
-            ff, m, inertia = self._true_friction(q, v)
+            ff, m, inertia = self._true_friction(q, self._mid_twist(q, v, qd, dqd, ddqd))
             return self.controller.wrench(q, v, qd, dqd, ddqd, feedforward=ff, mass=m,
                                           inertia=inertia)
         return self.controller.wrench(q, v, qd, dqd, ddqd)
@@ -327,6 +330,17 @@ class PlannerPolicy:
         """Finger forces (B, N, 2) -> the env's actions (:func:`coop_env.layout.forces_to_actions`,
         the inverse of the env's action mapping)."""
         return forces_to_actions(forces, self.cfg)
+
+    def _mid_twist(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, dqd: np.ndarray,
+                   ddqd: np.ndarray) -> np.ndarray:
+        """The twist half a control period ahead under the commanded acceleration
+        ``q_d'' - K1 e1 - K2 e2 + u0`` (eq. 27 without ``f_hat``), world frame: the mean twist of
+        the step the held wrench produces, where the oracle evaluates the true friction. At the
+        current twist instead, an object at rest gets no friction feedforward (Coulomb friction
+        at zero speed is zero in the model of eq. 1) and stays stuck until the linear part alone
+        breaks stiction (on ``hold``, which starts at rest; docs/design.md, "The oracle")."""
+        e = self.controller.tracking_error(q, v, qd, dqd)
+        return v + 0.5 * self.dt * (ddqd - e @ self.design.total_gain.T)
 
     def _true_friction(self, q: np.ndarray, v: np.ndarray):
         """World-frame support friction wrench ``S F(v)`` at the current twist, true mass and

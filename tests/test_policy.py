@@ -170,6 +170,29 @@ def test_oracle_and_qp():
     assert np.all((lp.last_forces**2).sum((1, 2)) >= (qp.last_forces**2).sum((1, 2)) - 1e-6)
 
 
+def test_oracle_gets_the_object_moving_from_rest():
+    """``hold`` starts at rest. The oracle's friction feedforward, taken at the mean twist of the
+    coming step, breaks stiction at once, and the oracle then tracks the first 1.5 s of the move
+    better than the planner. (Taken at the current twist, zero at rest, it left the object stuck for
+    up to 1.2 s and the oracle tracked `hold` 1.2x worse than the planner.)"""
+    cfg = make_config(task="hold", preset="pressure")
+    B, n = 8, 150
+    rms, first = {}, {}
+    for name in ("baseline", "oracle"):
+        core = CoopPushCore(B, config=cfg)
+        obs = core.reset(seed=0)
+        pol = make_policy(name, cfg, B, core=core)
+        pol.reset()
+        ep, speed = np.zeros((n, B)), np.zeros((n, B))
+        for k in range(n):
+            obs, _, _, _, info = core.step(pol.act_batch(obs, core.state()))
+            ep[k], speed[k] = info["pos_err"], np.hypot(core.v[:, 0], core.v[:, 1])
+        rms[name] = np.sqrt((ep**2).mean(axis=0))
+        first[name] = np.argmax(speed > 1e-4, axis=0)
+    assert np.all(first["oracle"] <= 1), first
+    assert rms["oracle"].mean() < 0.95 * rms["baseline"].mean(), rms
+
+
 @pytest.mark.parametrize("action_mode", ["normalized", "force"])
 def test_oracle_plans_only_forces_the_action_space_applies(action_mode):
     """With finger friction above the nominal (``hard``'s ``mu_f_scale`` > 1) the normalised actions
