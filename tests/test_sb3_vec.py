@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from coop_env import CoopPushCore, make_config
+from coop_env.layout import state_layout
 from train.learners.sb3.vec_env import CoopPushVecEnv, check_vecenv
 
 
@@ -28,7 +29,7 @@ def test_sb3_style_checks_pass(mode):
     N = 3
     slots = 3 if mode == "centralized" else 3 * N
     assert venv.num_envs == slots
-    odim = {"shared": 21, "centralized": 3 * 21, "ctde": 21 + 22}[mode]
+    odim = {"shared": 21, "centralized": 3 * 21, "ctde": 21 + 6}[mode]  # ctde: own obs, finger forces
     assert venv.observation_space.shape == (odim,)
     assert venv.action_space.shape == ((2 * N,) if mode == "centralized" else (2,))
 
@@ -75,8 +76,17 @@ def test_centralized_and_ctde_layout():
     assert c.core.forces[1, 2, 0] == pytest.approx(c.cfg.f_max)
     d = CoopPushVecEnv(2, mode="ctde", seed=0)
     obs = d.reset()
+    d.step(np.full((6, 2), 0.3, np.float32))
+    obs = d.step(np.full((6, 2), -0.2, np.float32))[0]
     np.testing.assert_array_equal(obs[5, :21], d.core.observations()[1, 2])
-    np.testing.assert_array_equal(obs[5, 21:], d.core.state()[1])
+    forces = d.core.state()[1, state_layout(3).finger_forces]
+    assert np.all(forces[::2] > 0)  # every finger's last applied (F_n, F_t)
+    np.testing.assert_array_equal(obs[5, 21:], forces)
+    w = CoopPushVecEnv(2, mode="ctde", seed=0, critic_state="state")  # the layout of earlier runs
+    assert w.observation_space.shape == (21 + 22,)
+    np.testing.assert_array_equal(w.reset()[5, 21:], w.core.state()[1])
+    with pytest.raises(ValueError, match="critic_state"):
+        CoopPushVecEnv(2, mode="ctde", critic_state="pose")
 
 
 def test_truncation_reported_as_time_limit():

@@ -171,7 +171,8 @@ def test_ctde_actor_reads_only_own_observation(runs):
     pol = load_policy(runs["ctde"], make_config(**CFG))
     net = pol.net
     assert isinstance(net, CTDEPolicy) and not net.share_features_extractor
-    x = th.randn(5, 21 + 22)
+    assert pol.layout.critic_state == "forces" and pol.layout.slot_obs_dim == 21 + 6
+    x = th.randn(5, 21 + 6)
     y = x.clone()
     y[:, 21:] += 3.0  # change the global-state part only
     with th.no_grad():

@@ -96,7 +96,7 @@ def test_train_config_fields_documented_and_validated():
                      ({"gamma": 1.5}, "gamma"), ({"net_arch": []}, "net_arch"),
                      ({"action": "torque"}, "action"), ({"action": "wrench"}, "centralized"),
                      ({"activation": "gelu"}, "activation"), ({"eval_freq": -1}, "eval_freq"),
-                     ({"sim_threads": 0}, "sim_threads")):
+                     ({"sim_threads": 0}, "sim_threads"), ({"critic_state": "pose"}, "critic_state")):
         with pytest.raises(ValueError, match=word):
             TrainConfig(**kw)
     assert TrainConfig().log_std == -0.5 and TrainConfig(residual=True).log_std == -1.0
@@ -109,6 +109,7 @@ def test_train_config_round_trip_and_old_run_dirs():
     old = TrainConfig.from_dict(OLD_TRAINING)
     assert (old.mode, old.residual, old.seed, old.n_envs, old.log_std) == ("centralized", True, 2, 16, -1.0)
     assert old.action == "finger"
+    assert old.critic_state == "state" and TrainConfig().critic_state == "forces"  # earlier ctde runs: the whole state
     partial = {k: v for k, v in OLD_TRAINING.items() if k not in ("n_envs", "n_epochs")}
     assert TrainConfig.from_dict(partial).n_envs == RECIPES["legacy"]["n_envs"]  # older runs: legacy
     with pytest.raises(ValueError, match="bogus"):

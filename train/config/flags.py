@@ -22,7 +22,7 @@ from typing import Any
 from coop_env import EnvConfig
 from coop_env.config import add_env_arguments, env_config_from_args
 from train.config.methods import FRAMEWORKS
-from train.config.settings import ACTIONS, ACTIVATIONS, RECIPES, PPOSettings, RLlibConfig, TrainConfig
+from train.config.settings import ACTIONS, ACTIVATIONS, CRITIC_STATES, RECIPES, PPOSettings, RLlibConfig, TrainConfig
 
 __all__ = ["field_docs", "add_settings_arguments", "settings_from_args", "add_training_arguments",
            "configs_from_args", "markdown_table", "DEPRECATED"]
@@ -80,7 +80,7 @@ def add_settings_arguments(parser: argparse.ArgumentParser, cls: type[PPOSetting
                        help="base recipe the other flags change: fast (massively parallel, the "
                             "default), fast-overlap (fast with --overlap) or legacy (16 envs x "
                             "256 steps, 10 epochs)")
-    choices = {"mode": cls.MODES, "action": ACTIONS, "activation": ACTIVATIONS}
+    choices = {"mode": cls.MODES, "action": ACTIONS, "activation": ACTIVATIONS, "critic_state": CRITIC_STATES}
     default = cls()
     for f in dataclasses.fields(cls):
         if f.name in exclude:

@@ -33,7 +33,7 @@ from typing import Any, ClassVar
 
 from train.config.seeds import TRAIN_SEED_LIMIT
 
-__all__ = ["PPOSettings", "TrainConfig", "RLlibConfig", "RECIPES", "LEGACY", "ACTIONS", "ACTIVATIONS",
+__all__ = ["PPOSettings", "TrainConfig", "RLlibConfig", "RECIPES", "LEGACY", "ACTIONS", "ACTIVATIONS", "CRITIC_STATES",
            "DEFAULT_RESIDUAL_SCALE", "stored_framework"]
 
 #: what an SB3 policy outputs: finger actions, or (centralized only) the object wrench split by the LP
@@ -44,6 +44,10 @@ ACTIVATIONS = ("tanh", "relu")
 DEFAULT_RESIDUAL_SCALE = 0.5
 
 #: the earlier recipe (MAPPO-style): what it changes from the defaults
+#: what the ``ctde`` critic reads of the global state besides the own observation (``critic_state``):
+#: every finger's last applied forces, or all of ``core.state()`` (runs written before the setting)
+CRITIC_STATES: tuple[str, ...] = ("forces", "state")
+
 LEGACY: dict[str, Any] = {"timesteps": 500_000, "n_envs": 16, "n_steps": 256, "n_minibatches": 8,
                           "n_epochs": 10, "learning_rate": 3e-4, "net_arch": [128, 128], "stagger": False,
                           "eval_freq": 50_000, "checkpoint_freq": 100_000}
@@ -198,7 +202,7 @@ class TrainConfig(PPOSettings):
     mode: str = "shared"
     """shared (per-agent observations, one policy for all fingers), centralized (one policy sees
     all observations and outputs all fingers' actions) or ctde (decentralised actors, centralized
-    critic on [own observation, global state])"""
+    critic on [own observation, part of the global state: critic_state])"""
     action: str = "finger"
     """finger: the policy outputs finger actions; wrench: the centralized policy outputs the
     object-frame generalized force u_bar (eq. 27) in units of m*g (torque m*g*r_g), split into
@@ -216,6 +220,11 @@ class TrainConfig(PPOSettings):
     residual, so early exploration does not swamp the planner's action)"""
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
     """scale of the learned action in residual mode"""
+    critic_state: str = "forces"
+    """ctde: what the centralized critic reads of the global state besides the agent's own
+    observation: forces (every finger's last applied forces, what the observations lack) or state
+    (all of core.state(), as before this setting: its world-frame pose and reference and the time,
+    which the value does not depend on, slowed the actor's learning; docs/results.md)"""
     stagger: bool = False
     """end the first episode of each training environment at a random length in [1, max_cycles]
     (a time-limit truncation, value-bootstrapped), so that the environments do not all restart at
@@ -246,6 +255,7 @@ class TrainConfig(PPOSettings):
     def validate(self) -> None:
         super().validate()
         _check_choice("action", self.action, ACTIONS)
+        _check_choice("critic_state", self.critic_state, CRITIC_STATES)
         if self.action == "wrench" and self.mode != "centralized":
             raise ValueError(f"action='wrench' needs mode='centralized', got mode={self.mode!r}")
         _check_bools(self, ("residual", "stagger", "norm_obs", "norm_reward", "overlap"))
@@ -274,7 +284,8 @@ class TrainConfig(PPOSettings):
 
     @classmethod
     def _old_run_defaults(cls) -> dict[str, Any]:
-        return dict(LEGACY)  # runs written before a key existed were trained with the legacy recipe
+        # runs written before a key existed were trained with the legacy recipe and the whole state
+        return {**LEGACY, "critic_state": "state"}
 
     @classmethod
     def recipe(cls, name: str = "fast", **overrides: Any) -> TrainConfig:

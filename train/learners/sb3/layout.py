@@ -10,8 +10,11 @@ each with a flat observation and action:
   ``(2 N,)`` = agent 0's ``(a_n, a_t)``, then agent 1's, ... With ``action="wrench"`` the action is
   the object wrench ``(3,)`` (:mod:`train.learners.sb3.wrench`).
 - ``ctde``: ``M * N`` slots as ``shared``; slot observation ``[own observation (obs_dim(N)),
-  global state core.state() (state_dim(N))]``; slot action ``(2,)``. The actor reads the first
-  :attr:`SlotLayout.actor_obs_dim` entries only, the critic all of them.
+  the critic's part of the global state core.state()]``; slot action ``(2,)``. The actor reads the
+  first :attr:`SlotLayout.actor_obs_dim` entries only, the critic all of them. The critic's part
+  (``critic_state``, :data:`train.config.settings.CRITIC_STATES`) is every finger's last applied
+  forces (``forces``, 2N entries) or the whole state (``state``, state_dim(N); runs written before
+  the setting).
 
 The training VecEnv (:class:`train.learners.sb3.vec_env.CoopPushVecEnv`), the networks and the
 trained policies loaded back from a run all take their sizes, spaces and packing from here.
@@ -25,8 +28,8 @@ from functools import cached_property
 import numpy as np
 from gymnasium import spaces
 
-from coop_env.layout import memory_channels, obs_dim, state_dim
-from train.config.settings import ACTIONS, TrainConfig
+from coop_env.layout import memory_channels, obs_dim, state_dim, state_layout
+from train.config.settings import ACTIONS, CRITIC_STATES, TrainConfig
 
 __all__ = ["SlotLayout", "WRENCH_DIM"]
 
@@ -43,11 +46,13 @@ class SlotLayout:
     action: str = "finger"
     #: the memory channels of the environment's observation (``coop_env.layout.memory_channels``)
     memory: tuple[str, ...] = ()
+    #: what a ``ctde`` slot carries of the global state for the critic (:data:`CRITIC_STATES`)
+    critic_state: str = "forces"
 
     @classmethod
-    def of(cls, mode: str, config, action: str = "finger") -> SlotLayout:
+    def of(cls, mode: str, config, action: str = "finger", critic_state: str = "forces") -> SlotLayout:
         """The layout of ``mode`` for an ``EnvConfig`` (its fingers and memory channels)."""
-        return cls(mode, config.n_fingers, action, memory_channels(config.memory))
+        return cls(mode, config.n_fingers, action, memory_channels(config.memory), critic_state)
 
     def __post_init__(self) -> None:
         if self.mode not in TrainConfig.MODES:
@@ -57,6 +62,8 @@ class SlotLayout:
         if self.action == "wrench" and self.mode != "centralized":
             raise ValueError(f"action='wrench' needs mode='centralized' (one policy outputs the object's "
                              f"wrench), got mode={self.mode!r}")
+        if self.critic_state not in CRITIC_STATES:
+            raise ValueError(f"critic_state must be one of {CRITIC_STATES}, got {self.critic_state!r}")
 
     @cached_property
     def obs_dim(self) -> int:
@@ -67,6 +74,18 @@ class SlotLayout:
     def state_dim(self) -> int:
         """The global state (``16 + 2 N``, plus the memory channels it carries)."""
         return state_dim(self.n_fingers, self.memory)
+
+    @cached_property
+    def critic_state_slice(self) -> slice:
+        """The entries of ``core.state()`` a ``ctde`` slot observation carries for the critic."""
+        return state_layout(self.n_fingers, self.memory).finger_forces if self.critic_state == "forces" else slice(None)
+
+    @cached_property
+    def critic_state_dim(self) -> int:
+        """How many entries of the global state a slot observation carries (0 but in ``ctde``)."""
+        if not self.needs_state:
+            return 0
+        return len(range(self.state_dim)[self.critic_state_slice])
 
     @cached_property
     def slots_per_env(self) -> int:
@@ -81,12 +100,12 @@ class SlotLayout:
     def slot_obs_dim(self) -> int:
         if self.mode == "centralized":
             return self.n_fingers * self.obs_dim
-        return self.obs_dim + (self.state_dim if self.needs_state else 0)
+        return self.obs_dim + self.critic_state_dim
 
     @cached_property
     def actor_obs_dim(self) -> int:
         """What the actor reads: the first entries of a slot observation (all but ``ctde``'s state)."""
-        return self.slot_obs_dim - (self.state_dim if self.needs_state else 0)
+        return self.slot_obs_dim - self.critic_state_dim
 
     @cached_property
     def action_dim(self) -> int:
@@ -125,7 +144,7 @@ class SlotLayout:
         D = self.obs_dim
         out = np.empty((M, self.n_fingers, self.slot_obs_dim), dtype=np.float32)
         out[:, :, :D] = obs
-        out[:, :, D:] = state[:, None, :]
+        out[:, :, D:] = state[:, None, self.critic_state_slice]
         return out.reshape(M * self.n_fingers, -1)
 
     def core_actions(self, actions: np.ndarray, n_envs: int) -> np.ndarray:

@@ -32,7 +32,7 @@ def load_policy(run: Run, config: EnvConfig | None = None, num_envs: int = 1, co
     :func:`train.runs.run_dir.check_env_config`)."""
     config = check_env_config(run, config, ignore_reward)
     tc = TrainConfig.from_dict(run.meta["training"])
-    net = build_sb3_policy(tc, SlotLayout.of(tc.mode, config, tc.action))
+    net = build_sb3_policy(tc, SlotLayout.of(tc.mode, config, tc.action, tc.critic_state))
     _, params, _ = load_from_zip_file(run.checkpoint / MODEL, device="cpu", load_data=False)
     net.load_state_dict(params["policy"])
     net.set_training_mode(False)

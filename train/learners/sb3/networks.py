@@ -1,13 +1,17 @@
 """The SB3 policy networks: MLP actor-critics, and the CTDE actor-critic.
 
 CTDE (centralized training, decentralized execution; MAPPO, Yu et al. 2022): in ``--mode ctde``
-each slot observation is ``[own observation, global state]``
-(:class:`train.learners.sb3.layout.SlotLayout`). :class:`CTDEPolicy` is an SB3
+each slot observation is ``[own observation, the critic's part of the global state]``
+(:class:`train.learners.sb3.layout.SlotLayout`; by default every finger's last applied forces,
+``critic_state``). :class:`CTDEPolicy` is an SB3
 ``ActorCriticPolicy`` on SB3's ``share_features_extractor=False`` path with two different
 extractors: the actor's (:class:`SliceExtractor`) keeps only the own observation, the critic's
 (``FlattenExtractor``) reads the whole slot observation. At execution time the actor therefore
 depends only on the agent's own observation; the global state is used by the value function during
-training only.
+training only. What the critic reads matters: the whole state (``critic_state="state"``) adds the
+world-frame pose and reference and the time, which the value does not depend on (the observation
+already holds the errors and the reference in the object frame), and with them the actor learned
+far slower than ``shared``'s (docs/results.md, "The centralized critic").
 
 :func:`policy_kwargs` is the one description of a run's network (from its training settings), used
 to train it, to rebuild it when a run is loaded (:func:`build_sb3_policy`) and in the rollout worker.

@@ -41,11 +41,11 @@ class TrainedPolicy:
     def __init__(self, net: ActorCriticPolicy, mode: str, config: EnvConfig, num_envs: int = 1,
                  obs_norm: dict[str, Any] | None = None, residual: bool = False,
                  residual_scale: float = DEFAULT_RESIDUAL_SCALE, core: CoopPushCore | None = None,
-                 base_policy: Any = None, name: str = "learned"):
+                 base_policy: Any = None, name: str = "learned", critic_state: str = "forces"):
         self.net = net
         self.mode = mode
         self.config = config
-        self.layout = SlotLayout.of(mode, config, self.action)
+        self.layout = SlotLayout.of(mode, config, self.action, critic_state)
         self.num_envs = int(num_envs)
         self.n_agents = config.n_fingers
         self.agents = agent_names(self.n_agents)
@@ -101,9 +101,10 @@ class WrenchTrainedPolicy(TrainedPolicy):
     def __init__(self, net: Any, mode: str, config: EnvConfig, num_envs: int = 1,
                  obs_norm: dict[str, Any] | None = None, residual: bool = False,
                  residual_scale: float = DEFAULT_RESIDUAL_SCALE, core: CoopPushCore | None = None,
-                 base_policy: Any = None, name: str = "learned"):
+                 base_policy: Any = None, name: str = "learned", critic_state: str = "forces"):
         super().__init__(net, mode, check_wrench_config(config), num_envs, obs_norm, residual,
-                         residual_scale, core=core, base_policy=base_policy, name=name)
+                         residual_scale, core=core, base_policy=base_policy, name=name,
+                         critic_state=critic_state)
         self.wrench_map = WrenchMap(self.config, self.num_envs, residual, residual_scale,
                                     planner=self.base_policy)
 
@@ -121,6 +122,9 @@ def make_trained_policy(net: Any, tc: TrainConfig | dict[str, Any], config: EnvC
     ``config.json`` dict, also of an earlier version)."""
     m = method_of(tc)
     cls = WrenchTrainedPolicy if m.action == "wrench" else TrainedPolicy
-    scale = tc.get("residual_scale", DEFAULT_RESIDUAL_SCALE) if isinstance(tc, dict) else tc.residual_scale
+    if isinstance(tc, dict):  # a config.json dict; runs before critic_state carried the whole state
+        scale, critic = tc.get("residual_scale", DEFAULT_RESIDUAL_SCALE), tc.get("critic_state", "state")
+    else:
+        scale, critic = tc.residual_scale, tc.critic_state
     return cls(net, m.mode, config, num_envs, obs_norm, m.residual, float(scale), core=core,
-               base_policy=base_policy, name=name)
+               base_policy=base_policy, name=name, critic_state=critic)

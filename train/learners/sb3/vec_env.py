@@ -83,7 +83,7 @@ class CoopPushVecEnv(VecEnv):
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "shared",
                  residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
                  seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
-                 stagger: bool = False, **kwargs: Any):
+                 stagger: bool = False, critic_state: str = "forces", **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if config is not None and kwargs:
@@ -97,7 +97,7 @@ class CoopPushVecEnv(VecEnv):
         if cfg.action_mode != "normalized":
             raise ValueError(f"the SB3 adapter needs action_mode='normalized' (actions in [-1, 1]), got "
                              f"action_mode={cfg.action_mode!r}")
-        self.layout = layout = SlotLayout.of(mode, cfg, self.action)
+        self.layout = layout = SlotLayout.of(mode, cfg, self.action, critic_state)
         self.cfg = cfg
         self.mode = mode
         self.core = CoopPushCore(int(num_envs), config=cfg)
