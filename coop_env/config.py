@@ -23,8 +23,8 @@ from typing import Any
 
 from .geometry import Body, Grasp, make_body, make_grasp, paper_triangle
 from .layout import MEMORY_CHANNELS, UNBOUNDED_FORCE_SCALE
-from .presets import PRESETS
-from .trajectories import TASKS
+from .presets import PRESET_REGISTRY, PRESETS
+from .trajectories import TASK_REGISTRY, TASKS
 
 DEFAULT_REWARD_WEIGHTS = {"pos": 1.0, "theta": 0.5, "force": 0.2, "termination": 20.0}
 DEFAULT_TERMINATION = {"pos": 0.5, "theta": 1.5}
@@ -144,10 +144,10 @@ class EnvConfig:
     (:class:`Keyword`) of the keyword it is validated from (``grasp`` comes from ``contacts``).
     """
 
-    task: str = _kw("task", "circle", "str", "reference trajectory", lambda n, x: _choice(n, x, TASKS),
+    task: str = _kw("task", "circle", "str", "reference trajectory", lambda n, x: TASK_REGISTRY.check(x, n),
                     choices=TASKS)
     preset: str = _kw("preset", "pressure", "str", "friction randomisation",
-                      lambda n, x: _choice(n, x, PRESETS), choices=PRESETS)
+                      lambda n, x: PRESET_REGISTRY.check(x, n), choices=PRESETS)
     f_max: float | None = _kw("f_max", 30.0, "float > 0 or None",
                               "largest normal force in N ('none': unbounded, needs action_mode force)",
                               lambda n, x: _positive(n, x, allow_none=True), parse=_float_or_none)
@@ -169,8 +169,8 @@ class EnvConfig:
         cli="json")
     termination: dict[str, float] | None = _kw(
         "termination", "default", "dict, None or 'default'",
-        f"early termination thresholds {{'pos': m, 'theta': rad}}; 'default': {DEFAULT_TERMINATION} "
-        "(none on task paper); None: never", cli="json")
+        f"early termination thresholds {{'pos': m, 'theta': rad}}; 'default': the task's "
+        f"(Task.termination: {DEFAULT_TERMINATION}, none on task paper); None: never", cli="json")
     render_mode: str | None = _kw("render_mode", None, "str or None", "Gymnasium/PettingZoo render mode",
                                   lambda n, x: _choice(n, x, RENDER_MODES, allow_none=True),
                                   choices=RENDER_MODES, cli=None)
@@ -240,7 +240,9 @@ def _termination(term: Any, task: str) -> dict[str, float] | None:
     if isinstance(term, str):
         if term != "default":
             raise ValueError(f"termination must be a dict, None or 'default', got {term!r}")
-        return None if task == "paper" else dict(DEFAULT_TERMINATION)
+        term = TASK_REGISTRY[task].termination  # the task's default (trajectories.Task)
+        if term == "default":
+            return dict(DEFAULT_TERMINATION)
     if term is None:
         return None
     term = _weights("termination", term, {"pos": math.inf, "theta": math.inf})

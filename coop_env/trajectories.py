@@ -14,14 +14,16 @@ documentation); adding one is one function and one :func:`register_task` call
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit, typeof
 
 from .jit import entry_point
-from .registry import Names, register
+from .registry import Names, Registry
 
 N_SIN = 3
 #: parameter layout along the last axis
@@ -44,6 +46,10 @@ class Task:
     ``random_pose``. The reference kernel is the parametric family of this module (:func:`evaluate`
     in numpy, compiled in ``task_kernels``), shared by every task. The start pose is ``start`` if
     given, else the reference's pose at t = 0 plus a small offset (``u[3:6]``: up to 2 cm, 0.05 rad).
+    ``termination`` is what ``make_config(termination="default")`` (the default) gives on this task:
+    ``"default"`` (``coop_env.config.DEFAULT_TERMINATION``), thresholds ``{"pos": m, "theta": rad}``
+    (a key left out never terminates), or ``None`` (never; the ``paper`` task, whose start is 1.1 m
+    off the reference).
     """
 
     name: str
@@ -51,6 +57,7 @@ class Task:
     doc: str
     random_pose: bool = True
     start: tuple[float, float, float] | None = None
+    termination: dict[str, float] | str | None = field(default="default", hash=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -59,17 +66,27 @@ class Task:
             raise TypeError(f"Task sample must be a callable sample(u, p), got {self.sample!r}")
         if self.start is not None and (len(self.start) != 3 or not np.all(np.isfinite(self.start))):
             raise ValueError(f"Task start must be None or a finite pose (X, Y, theta), got {self.start!r}")
+        term = self.termination
+        if term is None or term == "default":
+            return
+        if not isinstance(term, dict) or not term or set(term) - {"pos", "theta"} or not all(
+                isinstance(v, numbers.Real) and not isinstance(v, bool) and v > 0 and not math.isnan(v)
+                for v in term.values()):
+            raise ValueError(f"Task termination must be 'default', None or positive thresholds "
+                             f"{{'pos': m, 'theta': rad}}, got {term!r}")
+        object.__setattr__(self, "termination", {k: float(v) for k, v in term.items()})
 
 
-#: name -> :class:`Task`
-TASK_REGISTRY: dict[str, Task] = {}
+#: name -> :class:`Task` (reading it loads the installed plugins first: :mod:`coop_env.plugins`)
+TASK_REGISTRY: Registry[Task] = Registry("task", Task)
 #: task names (live view of ``TASK_REGISTRY``)
 TASKS = Names(TASK_REGISTRY)
 
 
 def register_task(task: Task, replace: bool = False) -> Task:
-    """Add ``task`` to the registry (``make_config(task=task.name)`` then accepts it)."""
-    return register(TASK_REGISTRY, task, Task, "task", replace)
+    """Add ``task`` to the registry (``make_config(task=task.name)`` then accepts it, in this process;
+    in every process when called by an installed plugin, :mod:`coop_env.plugins`)."""
+    return TASK_REGISTRY.register(task, replace)
 
 
 def evaluate(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -149,7 +166,7 @@ def _hold(u, p):
 
 
 register_task(Task("paper", _paper, "X = sin t, Y = cos t, theta = 0.5 sin t from (1, 0.5, 0.2) (paper Section IV)",
-                   random_pose=False, start=(1.0, 0.5, 0.2)))
+                   random_pose=False, start=(1.0, 0.5, 0.2), termination=None))
 register_task(Task("circle", _circle, "circle of radius 0.15-0.3 m, period 8-16 s, random centre, phase and "
                                       "direction; theta turns with the tangent x a gain in [-0.5, 0.5]"))
 register_task(Task("figure8", _figure8, "lemniscate-like X = a sin wt, Y = b sin 2wt; theta = 0.3 sin wt"))
@@ -220,8 +237,7 @@ def sample_trajectory(task: str, u: np.ndarray, p: np.ndarray, q0: np.ndarray) -
 def sample_trajectories(task: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Episode parameters (n, 3, N_PARAMS) and start poses (n, 3) of ``task`` for the rows of
     ``u`` (n, N_DRAWS)."""
-    if task not in TASKS:
-        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+    TASK_REGISTRY.check(task)
     u = np.ascontiguousarray(u, dtype=float)
     p, q0 = np.empty((u.shape[0], 3, N_PARAMS)), np.empty((u.shape[0], 3))
     sample_batch(TASK_REGISTRY[task], np.arange(u.shape[0]), u, p, q0)

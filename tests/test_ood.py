@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from coop_env import CoopPushCore, make_config
+from coop_env.presets import PRESET_REGISTRY, Preset, register_preset
 from train.cli import main
 from train.config.seeds import evaluation_seeds
 from train.evaluation.protocol import evaluate_policy_on_seeds
@@ -40,6 +41,37 @@ def test_ood_values_lie_outside_the_training_draws(preset):
     assert split_options("id", cfg, SEEDS) is None
     with pytest.raises(ValueError, match="split must be one of"):
         split_options("test", cfg, SEEDS)
+
+
+def test_the_built_in_presets_hold_out_what_the_split_always_did():
+    """The held-out ranges the presets carry are, option for option and in order, the split's table
+    before the presets held them (so the ``ood`` episodes are bit for bit those of earlier reports)."""
+    centre, scales, body = ((0.25, 0.35),), ((0.3, 0.45), (1.6, 1.8)), ((0.65, 0.75), (1.25, 1.35))
+    mu = ((0.15, 0.3), (0.7, 0.9))
+    before = {"none": {"mu": mu, "pressure_centre": centre}, "pressure": {"mu": mu, "pressure_centre": centre},
+              "paper": {"force_scale": scales, "torque_scale": scales, "pressure_centre": centre},
+              "hard": {"mu": mu, "pressure_centre": centre, "mu_f_scale": body, "mass_scale": body}}
+    for preset, ranges in before.items():
+        held = PRESET_REGISTRY[preset].held_out()
+        assert list(held.items()) == list(ranges.items()), preset
+        o = ood_options(make_config(preset=preset), SEEDS)
+        assert list(o) == [*ranges, "pressure_coef"]
+
+
+def test_ood_split_of_a_registered_preset_uses_its_ranges():
+    register_preset(Preset("heavy", "mass x U[1.0, 1.5]", mass_scale=(1.0, 1.5),
+                           ood={"mass_scale": ((1.7, 2.0),)}))
+    try:
+        o = ood_options(make_config(preset="heavy"), SEEDS)
+        assert list(o) == ["mass_scale"] and np.all((o["mass_scale"] >= 1.7) & (o["mass_scale"] < 2.0))
+    finally:
+        del PRESET_REGISTRY["heavy"]
+    register_preset(Preset("low-mu", "mu ~ U[0.1, 0.2]", mu=(0.1, 0.2)))
+    try:
+        with pytest.raises(ValueError, match="give preset 'low-mu' its own held-out ranges"):
+            ood_options(make_config(preset="low-mu"), SEEDS)
+    finally:
+        del PRESET_REGISTRY["low-mu"]
 
 
 def test_ood_episodes_use_the_options_and_keep_the_reference():

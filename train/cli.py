@@ -11,6 +11,8 @@ import importlib
 import sys
 from types import ModuleType
 
+from coop_env.plugins import PluginError
+
 #: subcommand -> one-line help; each lives in ``train.commands.<name>`` (imported only when used)
 COMMANDS: dict[str, str] = {
     "demo": "the main job: baseline, ablations and brief PPO, evaluated and reported",
@@ -45,15 +47,20 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``coop-push ARGV``; returns the exit code."""
+    """Run ``coop-push ARGV``; returns the exit code (2 for a plugin that fails to load, with its
+    message: ``coop_env.plugins``)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     cmd = next((a for a in argv if not a.startswith("-")), None)
-    parser = build_parser(cmd if cmd in COMMANDS else "")
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
+    try:
+        parser = build_parser(cmd if cmd in COMMANDS else "")
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        return int(command_module(args.command).run(args) or 0)
+    except PluginError as exc:
+        print(f"coop-push: error: {exc}", file=sys.stderr)
         return 2
-    return int(command_module(args.command).run(args) or 0)
 
 
 if __name__ == "__main__":

@@ -1,16 +1,18 @@
 """The evaluation splits: ``id`` (the preset's friction draws, as in training) and ``ood`` (held-out).
 
 ``ood`` (:func:`ood_options`) overrides each episode's hidden friction through
-``CoopPushCore.reset(options=...)`` with values outside every training draw: table friction ``mu`` in
-[0.15, 0.3] or [0.7, 0.9] (training: U[0.3, 0.7] on ``pressure``/``hard``, 0.5 on ``none``/``paper``),
-the centre of pressure offset by 0.25-0.35 of the body radius toward a vertex, held by an exponential
-pressure ramp (training: at the centroid, or within 0.2 of the radius on ``hard``), on ``paper`` the
-friction force and torque scales in [0.3, 0.45] or [1.6, 1.8] (training U[0.5, 1.5]) with its ``mu``
-0.5 kept, on ``hard`` the finger friction and mass scales in [0.65, 0.75] or [1.25, 1.35] (training
-U[0.8, 1.2]). The OOD values of episode ``k`` come from a generator seeded by its evaluation seed
-alone, so every method meets the same held-out episodes; the rest of the episode (reference, start)
-is that of the ``id`` split. The *generalisation gap* of a method is ``IQM(ood) - IQM(id)`` per
-metric (:func:`train.evaluation.statistics.generalisation_gap`); ``both`` reports the two splits.
+``CoopPushCore.reset(options=...)`` with values outside every training draw: the held-out ranges the
+preset carries (``coop_env.presets.Preset.held_out``; a preset that gives none is held out on
+``coop_env.presets.DEFAULT_OOD``). For the built-in presets: table friction ``mu`` in [0.15, 0.3] or
+[0.7, 0.9] (training: U[0.3, 0.7] on ``pressure``/``hard``, 0.5 on ``none``/``paper``), the centre of
+pressure offset by 0.25-0.35 of the body radius toward a vertex, held by an exponential pressure ramp
+(training: at the centroid, or within 0.2 of the radius on ``hard``), on ``paper`` the friction force
+and torque scales in [0.3, 0.45] or [1.6, 1.8] (training U[0.5, 1.5]) with its ``mu`` 0.5 kept, on
+``hard`` the finger friction and mass scales in [0.65, 0.75] or [1.25, 1.35] (training U[0.8, 1.2]).
+The OOD values of episode ``k`` come from a generator seeded by its evaluation seed alone, so every
+method meets the same held-out episodes; the rest of the episode (reference, start) is that of the
+``id`` split. The *generalisation gap* of a method is ``IQM(ood) - IQM(id)`` per metric
+(:func:`train.evaluation.statistics.generalisation_gap`); ``both`` reports the two splits.
 """
 
 from __future__ import annotations
@@ -20,36 +22,25 @@ from typing import Any
 import numpy as np
 
 from coop_env import CoopPushCore, EnvConfig
+from coop_env.presets import PRESET_REGISTRY
 
-__all__ = ["SPLITS", "OOD_RANGES", "OOD_KEYS", "ood_options", "split_options"]
+__all__ = ["SPLITS", "ood_options", "split_options", "describe_held_out"]
 
 SPLITS = ("id", "ood", "both")
-#: held-out friction of the ``ood`` split (module docstring): intervals per option, outside the
-#: training draws; ``pressure_centre`` is the offset as a fraction of the body radius
-OOD_RANGES: dict[str, tuple[tuple[float, float], ...]] = {
-    "mu": ((0.15, 0.3), (0.7, 0.9)),
-    "pressure_centre": ((0.25, 0.35),),
-    "force_scale": ((0.3, 0.45), (1.6, 1.8)),
-    "torque_scale": ((0.3, 0.45), (1.6, 1.8)),
-    "mu_f_scale": ((0.65, 0.75), (1.25, 1.35)),
-    "mass_scale": ((0.65, 0.75), (1.25, 1.35)),
-}
-#: which options the ``ood`` split sets on each preset
-OOD_KEYS = {"none": ("mu", "pressure_centre"), "pressure": ("mu", "pressure_centre"),
-            "paper": ("force_scale", "torque_scale", "pressure_centre"),
-            "hard": ("mu", "pressure_centre", "mu_f_scale", "mass_scale")}
 #: strength of the log-linear pressure ramp that holds the offset centre (``pressure_coef``)
 OOD_PRESSURE_GRADIENT = 3.0
 _OOD_STREAM = 0x00D  # first word of the per-episode OOD generator's seed
 
 def ood_options(cfg: EnvConfig, seeds: list[int]) -> dict[str, np.ndarray]:
     """The held-out friction of the ``ood`` split for episodes ``seeds`` (rows in that order): the
-    ``CoopPushCore.reset(options=...)`` dictionary of :data:`OOD_KEYS` for ``cfg.preset``. Episode
-    ``k``'s values depend on ``seeds[k]`` only; ``mu`` alternates between its low and high interval
-    (even ``k`` low), the other options pick an interval at random."""
-    keys = OOD_KEYS[cfg.preset]
+    ``CoopPushCore.reset(options=...)`` dictionary of the held-out ranges of ``cfg.preset``
+    (``Preset.held_out``, in their order). Episode ``k``'s values depend on ``seeds[k]`` only; ``mu``
+    alternates between its intervals (even ``k`` the first), the other options pick an interval at
+    random."""
+    ranges = PRESET_REGISTRY[cfg.preset].held_out()
+    keys = tuple(ranges)
     radius = float(cfg.body.radius)
-    lo_c, hi_c = OOD_RANGES["pressure_centre"][0]
+    lo_c, hi_c = ranges["pressure_centre"][0] if "pressure_centre" in ranges else (0.0, 0.0)
     dirs = _centre_directions(cfg, hi_c) if "pressure_centre" in keys else np.zeros((1, 2))
     out: dict[str, list[Any]] = {k: [] for k in keys}
     if "pressure_centre" in keys:
@@ -57,7 +48,7 @@ def ood_options(cfg: EnvConfig, seeds: list[int]) -> dict[str, np.ndarray]:
     for k, seed in enumerate(seeds):
         rng = np.random.default_rng([_OOD_STREAM, int(seed)])
         for key in keys:
-            iv = OOD_RANGES[key]
+            iv = ranges[key]
             if key == "pressure_centre":
                 d = dirs[int(rng.integers(len(dirs)))]
                 out[key].append(rng.uniform(lo_c, hi_c) * radius * d)
@@ -92,6 +83,18 @@ def _centre_directions(cfg: EnvConfig, offset: float) -> np.ndarray:
         raise ValueError(f"no direction of this body holds a centre of pressure {offset} radii off "
                          "the centroid (the ood split's pressure_centre range)")
     return np.array(dirs)
+
+
+def describe_held_out(preset: str) -> str:
+    """The held-out ranges of ``preset`` in words, for reports (``"`mu` in [0.15, 0.3] or [0.7, 0.9],
+    `pressure_centre` 0.25-0.35 of the body radius"``)."""
+    parts = []
+    for key, ivs in PRESET_REGISTRY[preset].held_out().items():
+        if key == "pressure_centre":
+            parts.append(f"`{key}` {ivs[0][0]:g}-{ivs[0][1]:g} of the body radius")
+        else:
+            parts.append(f"`{key}` in " + " or ".join(f"[{lo:g}, {hi:g}]" for lo, hi in ivs))
+    return ", ".join(parts)
 
 
 def split_options(split: str, cfg: EnvConfig, seeds: list[int]) -> dict[str, np.ndarray] | None:

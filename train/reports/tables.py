@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from train.evaluation.splits import describe_held_out
+
 __all__ = ["POI_METRICS", "format_table", "format_gap_table", "results_table", "poi_table", "report_markdown"]
 
 #: the metrics whose probability of improvement over the baseline a comparison reports
@@ -111,10 +113,8 @@ def report_markdown(results: dict[str, Any], plots: dict[str, str], title: str,
         o = results["ood"]
         lines += ["## Held-out friction (OOD split)", "",
                   "The same episodes with their hidden friction replaced by values outside every "
-                  "training draw (`train/evaluation/splits.py`, `ood_options`: table friction mu in [0.15, 0.3] "
-                  "or [0.7, 0.9], centre of pressure offset 0.25-0.35 of the body radius, on `paper` "
-                  "force/torque scales in [0.3, 0.45] or [1.6, 1.8], on `hard` finger-friction and mass "
-                  "scales in [0.65, 0.75] or [1.25, 1.35]).", "",
+                  f"training draw (`train/evaluation/splits.py`, `ood_options`: the held-out ranges of preset "
+                  f"`{cfg['preset']}`, {describe_held_out(cfg['preset'])}).", "",
                   results_table({"aggregates": o["aggregates"], "n_runs": o["n_runs"]}), "",
                   "Generalisation gap per method, `id -> ood (ood - id)` (IQM; success: mean):", "",
                   format_gap_table(o["generalisation_gap"]), ""]
