@@ -16,6 +16,10 @@ is an upper bound by construction). The two levels of the planner (Section III):
 | ``oracle`` | exact linearisation, true friction, mass, inertia | minimax (reachable true mu_f) | yes, core= |
 | ``qp`` | NN-H-inf | minimum sum of squared forces | no |
 
+Each is one :class:`PolicySpec` entry of :data:`POLICY_REGISTRY` (name, description, the class or
+function that builds it, what it reads); adding an analytic policy is one :func:`register_policy`
+call (CONTRIBUTING.md, "Adding a policy").
+
 Sampling (docs/design.md, erratum 8): the policy acts every ``config.control_dt`` with the forces held.
 A ``rho`` that this period cannot keep stable is refused (``ValueError`` naming rho and the
 period); the default ``rho`` is the smallest the period holds with a two-sided gain margin of
@@ -36,13 +40,16 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
 from coop_env import EnvConfig, grasp_matrix, make_config
+from coop_env.config import ACTION_MODES
 from coop_env.layout import agent_names, forces_to_actions, reachable_mu, state_layout
+from coop_env.registry import Names, Registry
 
 from .hinf import (
     DEFAULT_ETA,
@@ -58,7 +65,9 @@ from .sampled import check_sampling, gain_margin, min_stable_rho
 
 __all__ = [
     "POLICY_NAMES",
+    "POLICY_REGISTRY",
     "PolicySpec",
+    "register_policy",
     "PlannerSettings",
     "policy_requirements",
     "available_policies",
@@ -71,46 +80,61 @@ __all__ = [
     "make_policy",
 ]
 
-POLICY_NAMES = ("baseline", "pd-lp", "oracle", "qp")
-
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """What a policy needs from the evaluation code."""
+    """One analytic policy of :data:`POLICY_REGISTRY`: its name, a one-line description, how to build
+    it and what it needs from the evaluation code.
+
+    ``make(config, num_envs, core, **settings)`` returns the policy: ``reset(env_ids)`` at episode
+    starts and ``act_batch(obs, state) -> actions (B, N, 2)`` in the env's action space (``core`` is
+    the ``CoopPushCore`` it acts on; keywords change single settings, for a planner
+    :class:`PlannerSettings`). A :class:`PlannerPolicy` subclass is such a ``make``."""
 
     name: str
     description: str
-    needs_core: bool  # must be given ``core=`` (reads the simulator's hidden parameters)
-    reads_hidden_friction: bool
-    inputs: tuple[str, ...]  # what ``act_batch`` reads: "state" (global state) and/or "obs"
-    action_modes: tuple[str, ...]  # the env action modes it supports
-    adaptive: bool  # keeps per-episode internal state: call ``reset(env_ids)`` at episode start
-    coordination: str
+    make: Callable[..., Any]
+    needs_core: bool = False  # must be given ``core=`` (reads the simulator's hidden parameters)
+    reads_hidden_friction: bool = False
+    inputs: tuple[str, ...] = ("state",)  # what ``act_batch`` reads: "state" (global state) and/or "obs"
+    action_modes: tuple[str, ...] = ACTION_MODES  # the env action modes it supports
+    adaptive: bool = False  # keeps per-episode internal state: call ``reset(env_ids)`` at episode start
+    coordination: str | None = "minimax"  # how the wrench is split among the fingers (None: no wrench)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"PolicySpec name must be a non-empty str, got {self.name!r}")
+        if not callable(self.make):
+            raise TypeError(f"PolicySpec make must be a callable make(config, num_envs, core, **settings), "
+                            f"got {self.make!r}")
+        bad = set(self.inputs) - {"state", "obs"}
+        if not self.inputs or bad:
+            raise ValueError(f"PolicySpec inputs must be among ('state', 'obs'), got {self.inputs!r}")
+        if not self.action_modes or set(self.action_modes) - set(ACTION_MODES):
+            raise ValueError(f"PolicySpec action_modes must be among {ACTION_MODES}, got {self.action_modes!r}")
 
 
-_SPECS = {
-    "baseline": PolicySpec("baseline", "NN-H-infinity wrench controller + minimax LP (the paper)",
-                           False, False, ("state",), ("normalized", "force"), True, "minimax"),
-    "pd-lp": PolicySpec("pd-lp", "H-infinity u0 only (no neural network) + minimax LP",
-                        False, False, ("state",), ("normalized", "force"), False, "minimax"),
-    "oracle": PolicySpec("oracle", "exact feedback linearisation with the true friction + "
-                         "minimax LP (upper bound)", True, True, ("state",),
-                         ("normalized", "force"), False, "minimax"),
-    "qp": PolicySpec("qp", "NN-H-infinity wrench controller + minimum-sum-of-squares split",
-                     False, False, ("state",), ("normalized", "force"), True, "qp"),
-}
+#: name -> :class:`PolicySpec` (reading it loads the installed plugins first: ``coop_env.plugins``)
+POLICY_REGISTRY: Registry[PolicySpec] = Registry("policy", PolicySpec)
+#: the analytic policy names (live view of :data:`POLICY_REGISTRY`)
+POLICY_NAMES = Names(POLICY_REGISTRY)
+
+
+def register_policy(spec: PolicySpec, replace: bool = False) -> PolicySpec:
+    """Add an analytic policy: :func:`make_policy`, ``coop-push evaluate --policy NAME``, ``compare
+    --analytic`` and the reports then accept it (in this process; in every process when called by an
+    installed plugin, ``coop_env.plugins``)."""
+    return POLICY_REGISTRY.register(spec, replace)
 
 
 def available_policies() -> tuple[str, ...]:
-    """The planner policy names accepted by :func:`make_policy`."""
-    return POLICY_NAMES
+    """The analytic policy names accepted by :func:`make_policy`."""
+    return tuple(POLICY_NAMES)
 
 
 def policy_requirements(name: str) -> PolicySpec:
     """What policy ``name`` needs (``needs_core``, inputs, whether it reads hidden friction)."""
-    if name not in _SPECS:
-        raise ValueError(f"policy name must be one of {POLICY_NAMES}, got {name!r}")
-    return _SPECS[name]
+    return POLICY_REGISTRY[POLICY_REGISTRY.check(name, "policy name")]
 
 
 _RHO_CACHE: dict[tuple, float] = {}
@@ -370,14 +394,18 @@ class QPPolicy(PlannerPolicy):
     defaults = {"coordination": "qp"}
 
 
-_CLASSES = {"baseline": BaselinePolicy, "pd-lp": PDLPPolicy, "oracle": OraclePolicy,
-            "qp": QPPolicy}
+register_policy(PolicySpec("baseline", "NN-H-infinity wrench controller + minimax LP (the paper)",
+                           BaselinePolicy, adaptive=True))
+register_policy(PolicySpec("pd-lp", "H-infinity u0 only (no neural network) + minimax LP", PDLPPolicy))
+register_policy(PolicySpec("oracle", "exact feedback linearisation with the true friction + minimax LP "
+                           "(upper bound)", OraclePolicy, needs_core=True, reads_hidden_friction=True))
+register_policy(PolicySpec("qp", "NN-H-infinity wrench controller + minimum-sum-of-squares split", QPPolicy,
+                           adaptive=True, coordination="qp"))
 
 
 def make_policy(name: str, config: EnvConfig | dict | None = None, num_envs: int = 1,
-                core: Any = None, **kw: Any) -> PlannerPolicy:
-    """Build planner policy ``name`` (one of :data:`POLICY_NAMES`) for ``num_envs`` envs of
-    ``config``; ``oracle`` needs ``core=``. Keywords change single :class:`PlannerSettings`."""
-    if name not in _CLASSES:
-        raise ValueError(f"policy name must be one of {POLICY_NAMES}, got {name!r}")
-    return _CLASSES[name](config, num_envs, core, **kw)
+                core: Any = None, **kw: Any) -> Any:
+    """Build analytic policy ``name`` (one of :data:`POLICY_NAMES`) for ``num_envs`` envs of
+    ``config``; ``oracle`` needs ``core=``. Keywords change single settings (the planners':
+    :class:`PlannerSettings`)."""
+    return policy_requirements(name).make(config, num_envs, core, **kw)

@@ -148,6 +148,11 @@ def test_oracle_and_qp():
     assert set(POLICY_NAMES) == {"baseline", "pd-lp", "oracle", "qp"}
     with pytest.raises(ValueError, match="policy name"):
         make_policy("lqr", make_config(**_paper_cfg()))
+    # one registry: each entry builds its class and says what it reads
+    specs = {n: policy_requirements(n) for n in POLICY_NAMES}
+    assert [s.adaptive for s in specs.values()] == [True, False, False, True]
+    assert [s.coordination for s in specs.values()] == ["minimax", "minimax", "minimax", "qp"]
+    assert all(type(make_policy(n, core=CoopPushCore(1))).name == n for n in POLICY_NAMES)
     k = 600
     orc = _run("oracle", 2, 7.0, seed=1, preset="hard")
     pd = _run("pd-lp", 2, 7.0, seed=1, preset="hard")

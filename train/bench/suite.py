@@ -22,7 +22,7 @@ from train.bench import peers as peer_figures
 from train.bench.machine import machine_info
 from train.bench.timing import CHUNKS
 
-__all__ = ["OUR_TARGETS", "TARGETS", "run_benchmarks"]
+__all__ = ["OUR_TARGETS", "all_targets", "run_benchmarks"]
 
 #: the targets of our own figures: figure -> (description, threshold); met when value >= threshold
 OUR_TARGETS: dict[str, tuple[str, float]] = {
@@ -30,10 +30,13 @@ OUR_TARGETS: dict[str, tuple[str, float]] = {
     "coordination_batched_per_s": ("fast coordination solver decisions/s, batched", 50_000.0),
     "coordination_vs_cvxpy": ("fast solver (batched) / cvxpy decisions/s", 100.0),
 }
-#: every target: the peers' ratios that have one (:data:`train.bench.peers.PEERS`), then ours
-TARGETS: dict[str, tuple[str, float]] = {
-    **{r.key: (r.what, r.target) for p in peer_figures.PEERS for r in p.ratios if r.target is not None},
-    **OUR_TARGETS}
+
+
+def all_targets() -> dict[str, tuple[str, float]]:
+    """Every target: the peers' ratios that have one (:data:`train.bench.peers.PEERS`, read when
+    called, so a peer added to the table brings its target), then ours."""
+    return {**{r.key: (r.what, r.target) for p in peer_figures.PEERS for r in p.ratios if r.target is not None},
+            **OUR_TARGETS}
 
 
 def _try(errors: dict[str, str], name: str, fn: Callable[[], Any]) -> Any:
@@ -93,6 +96,9 @@ def run_benchmarks(batch: int = 4096, seconds: float = 1.0, peers: bool = False,
     peer: dict[str, Any] = {}
     ratios: dict[str, float | None] = {}
     for p in peer_figures.PEERS if peers else ():
+        bad = [r.ours for r in p.ratios if r.ours not in ours]
+        if bad:
+            raise ValueError(f"peer {p.key!r}: its ratios divide our figures {bad}, which are not among {tuple(ours)}")
         _log(verbose, f"peer {p.label(None, batch)} ...")
         peer[p.key] = _try(errors, p.key, lambda p=p: p.run(batch, seconds, seed))
         if p.key in errors and errors[p.key].startswith("not available"):
@@ -106,7 +112,7 @@ def run_benchmarks(batch: int = 4096, seconds: float = 1.0, peers: bool = False,
               "coordination_batched_per_s": batched}
     targets = {k: {"what": what, "target": thr, "value": values.get(k),
                    "met": None if values.get(k) is None else bool(values[k] >= thr)}
-               for k, (what, thr) in TARGETS.items() if k in values}
+               for k, (what, thr) in all_targets().items() if k in values}
     return {"command": "coop-push bench", "machine": {**machine_info(), "load_average_1min": load0},
             "settings": {"batch": batch, "seconds": seconds, "quick": quick, "peers": peers,
                          "chunks": CHUNKS, "seed": seed},

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from train.bench import peers as peer_table
 from train.bench.machine import describe
-from train.bench.peers import PEERS
 from train.bench.timing import format_rate
 
 __all__ = ["format_table"]
@@ -51,7 +51,7 @@ def format_table(res: dict[str, Any]) -> str:
                      f"{mem['step_transient_bytes_per_env']:>10.0f} bytes")
     if p:
         lines += ["", "peers"]
-        for peer in PEERS:
+        for peer in peer_table.PEERS:
             if peer.key not in p:
                 continue
             f = p[peer.key]

@@ -15,11 +15,11 @@ from train.experiments.pareto import (
     DEFAULT_SEEDS,
     DEFAULT_WEIGHTS,
     ENV_FLAGS,
-    PARETO_METHODS,
     ParetoGrid,
     jobs,
     markdown,
     pareto,
+    pareto_methods,
 )
 
 __all__ = ["add_arguments", "run"]
@@ -27,7 +27,7 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--presets", nargs="+", default=list(DEFAULT_PRESETS))
-    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=list(PARETO_METHODS))
+    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=pareto_methods())
     parser.add_argument("--weights", nargs="+", type=float, default=list(DEFAULT_WEIGHTS),
                         help="force reward weights (>= 0)")
     parser.add_argument("--seeds", nargs="+", type=int, default=list(DEFAULT_SEEDS), help="training seeds")

@@ -21,7 +21,7 @@ from typing import Any
 
 from coop_env import EnvConfig
 from coop_env.config import add_env_arguments, env_config_from_args
-from train.config.methods import FRAMEWORKS
+from train.config.methods import FRAMEWORKS, method
 from train.config.settings import ACTIONS, ACTIVATIONS, RECIPES, PPOSettings, RLlibConfig, TrainConfig
 
 __all__ = ["field_docs", "add_settings_arguments", "settings_from_args", "add_training_arguments",
@@ -80,6 +80,10 @@ def add_settings_arguments(parser: argparse.ArgumentParser, cls: type[PPOSetting
                        help="base recipe the other flags change: fast (massively parallel, the "
                             "default), fast-overlap (fast with --overlap) or legacy (16 envs x "
                             "256 steps, 10 epochs)")
+    if "method" not in exclude:
+        g.add_argument("--method", default=S, metavar="NAME",
+                       help="a learned method by name (train.config.methods.METHODS, e.g. centralized-wrench): "
+                            "its mode, action, residual and settings; the other flags given change them")
     choices = {"mode": cls.MODES, "action": ACTIONS, "activation": ACTIVATIONS}
     default = cls()
     for f in dataclasses.fields(cls):
@@ -104,8 +108,14 @@ def add_settings_arguments(parser: argparse.ArgumentParser, cls: type[PPOSetting
 def settings_from_args(args: argparse.Namespace, cls: type[PPOSettings] = TrainConfig,
                        **overrides: Any) -> PPOSettings:
     """Settings of ``cls`` (for :class:`TrainConfig`: of ``--recipe``, default fast) with the
-    flags given, then ``overrides``."""
+    settings of ``--method`` if given, then the flags given, then ``overrides``."""
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if hasattr(args, f.name)}
+    if getattr(args, "method", None) is not None:
+        m = method(args.method)
+        if m.framework != cls.framework:
+            raise ValueError(f"method {m.name!r} is trained by coop-push {m.command}, not by these flags "
+                             f"({cls.__name__})")
+        given = {**m.fields(), **given}
     if issubclass(cls, TrainConfig):
         return cls.recipe(getattr(args, "recipe", "fast"), **{**given, **overrides})
     return cls(**{**given, **overrides})

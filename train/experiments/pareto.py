@@ -45,8 +45,6 @@ from train.evaluation.statistics import aggregate_matrix
 from train.learners.frameworks import policy_source
 from train.runs.checkpoint import read_meta
 
-#: the methods a Pareto front trains: the SB3 ones (``coop-push train``)
-PARETO_METHODS = tuple(n for n, m in METHODS.items() if m.framework == "sb3")
 DEFAULT_METHODS = ("centralized", "shared", "centralized-wrench", "centralized-wrench-residual")
 DEFAULT_WEIGHTS = (0.0, 0.2, 0.5, 1.0, 2.0)
 DEFAULT_PRESETS = ("pressure", "paper")
@@ -59,14 +57,19 @@ X_METRIC, Y_METRIC = "mean_max_normal", "rms_pos_err"
 #: environment flags a sweep may set for every run (the preset and force weight are swept)
 ENV_FLAGS = ("task", "f_max", "max_cycles")
 
-__all__ = ["PARETO_METHODS", "DEFAULT_WEIGHTS", "FORCE_TOLERANCE", "ENV_FLAGS", "ParetoGrid", "run_dir",
+__all__ = ["pareto_methods", "DEFAULT_WEIGHTS", "FORCE_TOLERANCE", "ENV_FLAGS", "ParetoGrid", "run_dir",
            "jobs", "pareto", "dominance", "markdown"]
+
+
+def pareto_methods() -> tuple[str, ...]:
+    """The methods a Pareto front trains: the SB3 ones (``coop-push train``), registered ones included."""
+    return tuple(n for n, m in METHODS.items() if m.framework == "sb3")
 
 
 def _check(methods: list[str], weights: list[float], seeds: list[int], presets: list[str]) -> None:
     for m in methods:
-        if m not in PARETO_METHODS:
-            raise ValueError(f"method must be one of {PARETO_METHODS}, got {m!r}")
+        if m not in pareto_methods():
+            raise ValueError(f"method must be one of {pareto_methods()}, got {m!r}")
     for w in weights:
         if not (isinstance(w, (int, float)) and np.isfinite(w) and w >= 0):
             raise ValueError(f"force weight must be a finite number >= 0, got {w!r}")
