@@ -1,7 +1,8 @@
 """The shape of ``train/`` and ``baselines/``: the module graph of ``train/`` (imports inside functions
 counted) has no cycle and its subpackages import only downwards; imports inside functions are only
-of optional heavy dependencies, each with its reason; no file over 500 lines, no signature over 12
-parameters."""
+of optional heavy dependencies, each with its reason; in every package of the project (the
+environment, the baselines, training, the docs' scripts and the tests) no file over 500 lines and no
+signature over 12 parameters."""
 
 from __future__ import annotations
 
@@ -161,7 +162,7 @@ def test_imports_inside_functions_are_optional_heavy_dependencies_with_a_reason(
     assert bad == []
 
 
-@pytest.mark.parametrize("package", ["train", "baselines"])
+@pytest.mark.parametrize("package", ["coop_env", "baselines", "train", "hydra_plugins", "docs", "tests"])
 def test_no_file_over_500_lines_and_no_signature_over_12_parameters(package):
     long_files, wide = [], []
     for path in sorted((ROOT / package).rglob("*.py")):

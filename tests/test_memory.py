@@ -149,12 +149,13 @@ def test_every_view_carries_the_channels() -> None:
     venv.close()
 
 
-@pytest.mark.parametrize("mode,dim", [("shared", MEM_OBS), ("centralized", N * MEM_OBS),
-                                      ("ctde", MEM_OBS + MEM_STATE)])
-def test_sb3_adapter_slots_follow_the_layout(mode: str, dim: int) -> None:
+@pytest.mark.parametrize("mode,critic_state,dim", [
+    ("shared", "forces", MEM_OBS), ("centralized", "forces", N * MEM_OBS),
+    ("ctde", "forces", MEM_OBS + 2 * N), ("ctde", "state", MEM_OBS + MEM_STATE)])
+def test_sb3_adapter_slots_follow_the_layout(mode: str, critic_state: str, dim: int) -> None:
     from train.learners.sb3.vec_env import CoopPushVecEnv
 
-    venv = CoopPushVecEnv(2, mode=mode, seed=0, memory=MEMORY)
+    venv = CoopPushVecEnv(2, mode=mode, seed=0, memory=MEMORY, critic_state=critic_state)
     assert venv.observation_space.shape == (dim,)
     o = venv.reset()
     venv.step_async(np.zeros((venv.num_envs, *venv.action_space.shape), np.float32))
