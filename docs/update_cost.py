@@ -1,11 +1,28 @@
-"""The cost of one PPO update of the default recipe, and what it bounds.
+"""The cost of one PPO update of the default recipe, where its time goes, and what bounds it.
 
-Collects rollouts of ``coop-push train``'s default recipe (centralized, 128 environments x 32
-steps, minibatches of 1024, 5 epochs, two 128x128 tanh networks) and times SB3's update
-(``PPO.train``) on each. Prints the env-steps/s the update alone allows, the floating-point
-operations of the networks' matrix products per environment step, the rate the update reaches,
-and the rate of one bare 1024x128x128 matrix product on this machine for comparison. Used by
-docs/performance.md::
+Collects rollouts of ``coop-push train``'s default recipe (centralized unless ``--mode``, 128
+environments x 32 steps, minibatches of 1024, 5 epochs, two 128x128 tanh networks, fused Adam) and
+runs on each, one after the other on the same data, SB3's own update (``PPO.train``) and LeanPPO's
+(``train/learners/sb3/fast_update.py``: the same loss, minibatches and optimizer, written out).
+Prints one JSON object:
+
+- ``paths.<sb3|fast>.ms_per_update``: median [min, max] wall time of an update, and its CPU time
+  (this thread's, which other processes on a shared machine disturb less); the env-steps/s the
+  updates alone allow; the effective GFLOP/s (the matrix products' flops, forward + backward
+  counted as 3x the forward pass, over the wall time);
+- ``paths.<path>.phases``: the share of each phase (separate timed runs with every phase's
+  functions wrapped in timers; exclusive times on the thread's CPU clock with one torch thread,
+  on the wall clock otherwise): SB3's minibatch sampling (``RolloutBuffer.get``), the MLPs'
+  forward pass, the features and ``torch.distributions`` objects, autograd's backward pass,
+  gradient clipping, the optimizer, the ``.item()`` reads, and the loss arithmetic and loop's
+  Python left over; the fast path's gathers, matrix products, tanh, the compiled heads-and-loss
+  pass, bias sums and tanh derivatives;
+- ``bare_gemm``: the same matrix products (every forward and backward product of one minibatch,
+  the input gradient of the first layers left out as both paths skip it) as bare float32 GEMMs
+  on hot data, and one 1024x128x128 product: the rate the hardware allows for these shapes, the
+  reference of the ``fraction_of_bare_gemm`` of each path.
+
+Used by docs/performance.md::
 
     python docs/update_cost.py --updates 12
 """
@@ -13,64 +30,225 @@ docs/performance.md::
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
 
+class Phases:
+    """Exclusive time per phase of wrapped functions (a call's nested wrapped calls are taken out)."""
+
+    def __init__(self, clock: Callable[[], float]):
+        self.clock, self.seconds, self._stack = clock, defaultdict(float), []
+        self._undo: list[Callable[[], None]] = []
+
+    def _timed(self, f: Callable, phase: str) -> Callable:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = self.clock()
+            self._stack.append(0.0)
+            try:
+                return f(*args, **kwargs)
+            finally:
+                dt = self.clock() - t0
+                self.seconds[phase] += dt - self._stack.pop()
+                if self._stack:
+                    self._stack[-1] += dt
+        return timed
+
+    def wrap(self, obj: Any, name: str, phase: str) -> None:
+        """Replace ``obj.name`` (a module's function, a class's or an instance's method) by a timed
+        call of it until :meth:`undo`."""
+        self._replace(obj, name, self._timed(getattr(obj, name), phase))
+
+    def wrap_generator(self, obj: Any, name: str, phase: str) -> None:
+        """Time every ``next()`` of the generator ``obj.name(...)`` returns."""
+        f = getattr(obj, name)
+
+        def gen(*args: Any, **kwargs: Any) -> Iterator:
+            it = f(*args, **kwargs)
+            step = self._timed(lambda: next(it, _END), phase)
+            while (x := step()) is not _END:
+                yield x
+        self._replace(obj, name, gen)
+
+    def _replace(self, obj: Any, name: str, new: Callable) -> None:
+        own = name in vars(obj)
+        old = vars(obj)[name] if own else None
+        setattr(obj, name, new)
+        self._undo.append(lambda: setattr(obj, name, old) if own else delattr(obj, name))
+
+    def undo(self) -> None:
+        for u in reversed(self._undo):
+            u()
+        self._undo.clear()
+
+
+_END = object()
+
+
+def _wrap_sb3(ph: Phases, model) -> None:
+    import torch as th
+    pol = model.policy
+    ph.wrap_generator(model.rollout_buffer, "get", "minibatches (RolloutBuffer.get)")
+    ph.wrap(pol, "evaluate_actions", "features, torch.distributions (log-prob, entropy)")
+    for mod in (pol.action_net, pol.value_net):
+        ph.wrap(mod, "forward", "forward: MLPs and heads")
+    for name in ("forward", "forward_actor", "forward_critic"):
+        ph.wrap(pol.mlp_extractor, name, "forward: MLPs and heads")
+    ph.wrap(th.Tensor, "backward", "backward (autograd)")
+    ph.wrap(th.nn.utils, "clip_grad_norm_", "gradient clipping")
+    ph.wrap(pol.optimizer, "step", "optimizer (zero_grad, Adam step)")
+    ph.wrap(pol.optimizer, "zero_grad", "optimizer (zero_grad, Adam step)")
+    ph.wrap(th.Tensor, "item", ".item() / .cpu() reads")
+    ph.wrap(th.Tensor, "cpu", ".item() / .cpu() reads")
+
+
+def _wrap_fast(ph: Phases, model) -> None:
+    import torch as th
+
+    from train.learners.sb3 import fast_update as fu
+    ph.wrap(th, "index_select", "minibatches (one gather per epoch)")
+    ph.wrap(th, "addmm", "forward: matrix products")
+    ph.wrap(fu, "tanh_", "forward: tanh")
+    ph.wrap(fu, "_heads_and_loss", "heads, loss and their gradients (one compiled pass)")
+    ph.wrap(th, "mm", "backward: matrix products")
+    for name in ("_tanh_backward", "_threshold_backward"):
+        ph.wrap(fu, name, "backward: bias sums, activation derivatives")
+    ph.wrap(th, "sum", "backward: bias sums, activation derivatives")
+    ph.wrap(th.nn.utils, "clip_grad_norm_", "gradient clipping")
+    ph.wrap(model.policy.optimizer, "step", "optimizer (Adam step)")
+
+
+def _matmul_shapes(dims_pi: list[int], dims_vf: list[int], m: int) -> list[tuple[int, int, int]]:
+    """(rows, inner, columns) of every matrix product of one minibatch of ``m`` samples: each
+    layer's forward product, weight gradient and (but the first layer's) input gradient."""
+    out = []
+    for dims in (dims_pi, dims_vf):
+        for k, (i, o) in enumerate(zip(dims, dims[1:])):
+            out += [(m, i, o), (o, m, i)] + ([(m, o, i)] if k else [])
+    return out
+
+
+def _bare_gemm(shapes: list[tuple[int, int, int]], reps: int) -> dict[str, float]:
+    import torch as th
+    mats = [(th.randn(a, b), th.randn(b, c), th.empty(a, c)) for a, b, c in shapes]
+    flop = sum(2 * a * b * c for a, b, c in shapes)
+
+    def run() -> None:
+        for x, w, o in mats:
+            th.mm(x, w, out=o)
+    for _ in range(5):
+        run()
+    best = np.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(10):
+            run()
+        best = min(best, (time.perf_counter() - t0) / 10)
+    x, w, o = th.randn(1024, 128), th.randn(128, 128), th.empty(1024, 128)
+    square = np.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(100):
+            th.mm(x, w, out=o)
+        square = min(square, (time.perf_counter() - t0) / 100)
+    return {"update_shapes_gflop_per_s": flop / best / 1e9, "update_shapes_ms_per_minibatch": 1e3 * best,
+            "square_1024x128x128_gflop_per_s": 2 * 1024 * 128 * 128 / square / 1e9}
+
+
+def _summary(x: list[float]) -> dict[str, float]:
+    return {"median": float(np.median(x)), "min": float(np.min(x)), "max": float(np.max(x))}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--updates", type=int, default=12, help="updates timed")
+    p.add_argument("--updates", type=int, default=12, help="updates timed per path")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--mode", default="centralized", help="training mode (centralized, shared, ctde)")
     a = p.parse_args()
     import torch as th
     from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from coop_env import make_config
+    from train.bench.machine import machine_info
     from train.config.settings import TrainConfig
     from train.learners.sb3.lean_ppo import LeanPPO
-    from train.learners.sb3.vec_env import CoopPushVecEnv
+    from train.learners.sb3.networks import policy_class, policy_kwargs
+    from train.learners.sb3.venvs import build_training_venv
 
     th.set_num_threads(a.threads)
-    tc = TrainConfig(mode="centralized")
-    venv0 = CoopPushVecEnv(tc.n_envs, config=make_config(task="circle", preset="pressure"),
-                           mode=tc.mode, seed=0)
-    venv = VecNormalize(VecMonitor(venv0))
-    arch = list(tc.net_arch)
-    model = LeanPPO("MlpPolicy", venv, n_steps=tc.n_steps, batch_size=tc.batch_size(), n_epochs=tc.n_epochs,
-                 learning_rate=tc.learning_rate, seed=0, device="cpu",
-                 policy_kwargs=dict(net_arch=dict(pi=arch, vf=arch),
-                                    optimizer_kwargs=dict(eps=1e-5, fused=True)))
+    tc = TrainConfig(mode=a.mode)
+    venv0, venv = build_training_venv(make_config(task="circle", preset="pressure"), tc, 0)
+    spe = venv0.slots_per_env
+    kw = {**policy_kwargs(tc, venv0.layout), "optimizer_kwargs": dict(eps=1e-5, fused=True)}
+    model = LeanPPO(policy_class(venv0.layout), venv, n_steps=tc.n_steps, batch_size=tc.batch_size(spe),
+                    n_epochs=tc.n_epochs, learning_rate=tc.learning_rate, seed=0, device="cpu", policy_kwargs=kw)
     model._setup_learn(10**9, CallbackList([]))
     cb = CallbackList([])
     cb.init_callback(model)
-    times: list[float] = []
-    for k in range(a.updates + 1):  # the first update warms up
+    cpu_clock = a.threads == 1
+    times: dict[str, dict[str, list[float]]] = {k: {"wall": [], "cpu": []} for k in ("sb3", "fast")}
+    clock = time.thread_time if cpu_clock else time.perf_counter
+    phases = {k: Phases(clock) for k in ("sb3", "fast")}
+    phased_s = {k: 0.0 for k in phases}  # the instrumented updates' own time
+    for k in range(a.updates + 1):  # the first round warms up (and compiles the fast path's kernels)
         model.collect_rollouts(model.env, cb, model.rollout_buffer, tc.n_steps)
-        t0 = time.perf_counter()
-        model.train()
-        if k:
-            times.append(time.perf_counter() - t0)
-    samples = tc.n_envs * tc.n_steps
-    dims = [venv0.observation_space.shape[0], *arch]
-    macs = sum(i * o for i, o in zip(dims, dims[1:])) * 2 + arch[-1] * (venv0.action_space.shape[0] + 1)
-    flop_per_step = 3 * 2 * macs * tc.n_epochs  # forward + backward (2x), per sample and epoch
-    t_upd = float(np.median(times))
-    x, w = th.randn(tc.batch_size(), arch[0]), th.randn(arch[0], arch[1])
-    for _ in range(50):
-        x @ w
-    t0 = time.perf_counter()
-    for _ in range(1000):
-        x @ w
-    t_mm = (time.perf_counter() - t0) / 1000
-    out = {"threads": a.threads, "samples_per_update": samples,
-           "ms_per_update": {"median": 1e3 * t_upd, "min": 1e3 * min(times), "max": 1e3 * max(times)},
-           "update_bound_env_steps_per_s": samples / t_upd,
-           "matmul_flop_per_env_step": flop_per_step,
-           "update_gflop_per_s": flop_per_step * samples / t_upd / 1e9,
-           "bare_matmul_gflop_per_s": 2 * x.shape[0] * w.shape[0] * w.shape[1] / t_mm / 1e9}
+        rb = model.rollout_buffer
+        for path in ("sb3", "fast"):
+            for timed_phases in (False, True):
+                model.rollout_buffer = copy.deepcopy(rb)
+                model.fast_update = path == "fast"
+                if timed_phases:
+                    (_wrap_fast if path == "fast" else _wrap_sb3)(phases[path], model)
+                t0, c0, p0 = time.perf_counter(), time.thread_time(), clock()
+                try:
+                    model.train()
+                finally:
+                    phases[path].undo()
+                if k and not timed_phases:
+                    times[path]["wall"].append(time.perf_counter() - t0)
+                    times[path]["cpu"].append(time.thread_time() - c0)
+                elif timed_phases:
+                    phased_s[path] += clock() - p0
+                    if not k:
+                        phases[path].seconds.clear()
+                        phased_s[path] = 0.0
+    samples = tc.n_envs * tc.n_steps * spe
+    pi_dims = [venv0.layout.actor_obs_dim if a.mode == "ctde" else venv0.observation_space.shape[0],
+               *tc.net_arch, venv0.action_space.shape[0]]
+    vf_dims = [venv0.observation_space.shape[0], *tc.net_arch, 1]
+    fwd_macs = sum(i * o for dims in (pi_dims, vf_dims) for i, o in zip(dims, dims[1:]))
+    flop_per_sample = 3 * 2 * fwd_macs * tc.n_epochs  # forward + backward (2x), per sample and epoch
+    bare = _bare_gemm(_matmul_shapes(pi_dims, vf_dims, tc.batch_size(spe)), reps=5)
+    out: dict[str, Any] = {"machine": machine_info(), "mode": a.mode, "threads": a.threads,
+                           "samples_per_update": samples, "env_steps_per_update": samples // spe,
+                           "matmul_flop_per_sample": flop_per_sample,
+                           "matmul_flop_per_env_step": flop_per_sample * spe, "bare_gemm": bare, "paths": {}}
+    for path, t in times.items():
+        wall = float(np.median(t["wall"]))
+        gflops = flop_per_sample * samples / wall / 1e9
+        total = sum(phases[path].seconds.values())
+        timed_total = phased_s[path]
+        shares = {name: s / timed_total for name, s in sorted(phases[path].seconds.items(), key=lambda x: -x[1])}
+        shares["loss arithmetic, the loop's Python" if path == "sb3" else "the loop's Python"] = max(
+            0.0, 1.0 - total / timed_total)
+        out["paths"][path] = {
+            "ms_per_update": {k: 1e3 * v for k, v in _summary(t["wall"]).items()},
+            "cpu_ms_per_update": {k: 1e3 * v for k, v in _summary(t["cpu"]).items()},
+            "update_bound_env_steps_per_s": samples // spe / wall, "effective_gflop_per_s": gflops,
+            "fraction_of_bare_gemm": gflops / bare["update_shapes_gflop_per_s"],
+            "phases": {k: round(v, 4) for k, v in shares.items()}}
+    out["fast_vs_sb3"] = {
+        "wall_ratio_of_medians": out["paths"]["sb3"]["ms_per_update"]["median"]
+        / out["paths"]["fast"]["ms_per_update"]["median"],
+        "paired_wall_ratio": _summary([s / f for s, f in zip(times["sb3"]["wall"], times["fast"]["wall"])]),
+        "paired_cpu_ratio": _summary([s / f for s, f in zip(times["sb3"]["cpu"], times["fast"]["cpu"])])}
+    out["load_average_1min_end"] = machine_info()["load_average_1min"]
     print(json.dumps(out, indent=1))
 
 

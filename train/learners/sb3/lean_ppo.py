@@ -4,7 +4,10 @@ SB3 overhead removed (profiled with cProfile; see ``coop-push bench --train``): 
 collection does per step what SB3's ``OnPolicyAlgorithm.collect_rollouts`` does, but bootstraps the
 value of all time-limit truncated slots in one batched call instead of one forward pass per slot
 (on the batched core all environments of a batch truncate at the same step), and skips the per-slot
-Python loops of the episode-info buffer on steps where no episode ended. The update is SB3's own.
+Python loops of the episode-info buffer on steps where no episode ended. The update is SB3's
+``PPO.train`` with its forward and backward passes written out
+(:class:`train.learners.sb3.fast_update.MlpUpdate`: the same loss, minibatches and optimizer, the
+numbers up to float32 rounding) for the MLP policies it supports, SB3's own otherwise.
 With ``overlap`` a :class:`train.learners.sb3.overlap.RolloutWorker` collects the rollouts in a
 second process instead (:meth:`LeanPPO._receive_rollout`). ``phase_s`` times the two phases.
 """
@@ -19,8 +22,9 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
-from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 
+from train.learners.sb3.fast_update import MlpUpdate, supported
 from train.learners.sb3.venvs import set_normalization_state
 
 __all__ = ["LeanPPO"]
@@ -30,7 +34,11 @@ class LeanPPO(PPO):
     """SB3 PPO whose rollout collection does per step what SB3's does, vectorised: one
     batched value bootstrap for all time-limit truncated slots (SB3: one forward pass each,
     and on the batched core all environments of a batch truncate at the same step), the
-    episode-info buffer updated from the finished slots only. Box actions, no SDE."""
+    episode-info buffer updated from the finished slots only. Box actions, no SDE. The update
+    runs through :class:`MlpUpdate` when the policy is :func:`supported` and ``fast_update``."""
+
+    #: update supported policies through :class:`MlpUpdate` (False: always SB3's ``PPO.train``)
+    fast_update = True
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -38,9 +46,10 @@ class LeanPPO(PPO):
         self.phase_s = {"rollout": 0.0, "update": 0.0}
         #: with ``overlap``: the :class:`train.learners.sb3.overlap.RolloutWorker` that collects rollouts
         self.rollout_worker = None
+        self._mlp_update: MlpUpdate | None = None
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "rollout_worker"]
+        return [*super()._excluded_save_params(), "rollout_worker", "_mlp_update"]
 
     @contextlib.contextmanager
     def _timed(self, phase: str) -> Iterator[None]:
@@ -150,4 +159,33 @@ class LeanPPO(PPO):
 
     def train(self) -> None:
         with self._timed("update"):
-            super().train()
+            if self.fast_update and supported(self.policy):
+                self._train_mlp()
+            else:
+                super().train()
+
+    def _train_mlp(self) -> None:
+        """``PPO.train`` through :class:`MlpUpdate`: the same schedules, updates and logged values."""
+        if getattr(self, "_mlp_update", None) is None or self._mlp_update.policy is not self.policy:
+            self._mlp_update = MlpUpdate(self.policy)
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        progress = self._current_progress_remaining
+        clip_range = self.clip_range(progress)
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(progress)
+        coefs = np.array([clip_range, np.nan if clip_range_vf is None else clip_range_vf, self.ent_coef,
+                          self.vf_coef, float(self.normalize_advantage)])
+        hist, epochs = self._mlp_update.run(self.rollout_buffer, self.n_epochs, self.batch_size, coefs,
+                                            self.max_grad_norm, self.target_kl)
+        self._n_updates += epochs
+        rb = self.rollout_buffer
+        record = self.logger.record
+        for key in ("entropy_loss", "policy_gradient_loss", "value_loss", "approx_kl", "clip_fraction"):
+            record(f"train/{key}", np.mean(hist[key]))
+        record("train/loss", hist["loss"][-1])
+        record("train/explained_variance", explained_variance(rb.values.flatten(), rb.returns.flatten()))
+        record("train/std", th.exp(self.policy.log_std).mean().item())
+        record("train/n_updates", self._n_updates, exclude="tensorboard")
+        record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            record("train/clip_range_vf", clip_range_vf)
