@@ -32,12 +32,13 @@ LOGGED = ("train/policy_gradient_loss", "train/value_loss", "train/entropy_loss"
           "train/approx_kl", "train/loss", "train/std", "train/explained_variance", "train/n_updates")
 
 
-def _pair(mode="centralized", net_arch=(32, 32), activation="tanh", n_envs=8, n_steps=64, **ppo):
+def _pair(mode="centralized", net_arch=(32, 32), activation="tanh", n_envs=8, n_steps=64,
+          critic_state="forces", **ppo):
     """SB3's PPO and LeanPPO on one VecEnv stack, the same weights and optimizer state, and one
     rollout collected by SB3 in both buffers."""
-    venv0 = CoopPushVecEnv(n_envs, config=make_config(**CFG), mode=mode, seed=5)
+    venv0 = CoopPushVecEnv(n_envs, config=make_config(**CFG), mode=mode, seed=5, critic_state=critic_state)
     venv = VecNormalize(VecMonitor(venv0))
-    tc = TrainConfig(mode=mode, activation=activation)
+    tc = TrainConfig(mode=mode, activation=activation, critic_state=critic_state)
     kw = {**policy_kwargs(tc, venv0.layout), "optimizer_kwargs": dict(eps=1e-5, fused=True),
           "net_arch": net_arch if isinstance(net_arch, dict) else dict(pi=list(net_arch), vf=list(net_arch))}
     ppo = {"n_steps": n_steps, "batch_size": 128, "n_epochs": 3, "learning_rate": 1e-3, **ppo}
@@ -94,6 +95,7 @@ def test_one_update_equals_sb3(mode):
     dict(activation="relu", ent_coef=0.01, clip_range_vf=0.1, batch_size=96),  # a short last minibatch
     dict(net_arch=dict(pi=[16], vf=[24, 8]), normalize_advantage=False, vf_coef=0.7, clip_range=0.1),
     dict(net_arch=dict(pi=[16], vf=[]), mode="ctde"),  # a critic without hidden layers
+    dict(mode="ctde", critic_state="state"),  # the critic on [own observation, the whole state]
 ])
 def test_one_update_equals_sb3_with_other_settings(case):
     sb3, lean = _pair(**case)
@@ -112,6 +114,17 @@ def test_kl_early_stop_as_sb3():
     assert n < 4 and lean.logger.name_to_value["train/n_updates"] == n  # stopped in the same epoch
     for a, b in zip(sb3.policy.parameters(), lean.policy.parameters(), strict=True):
         np.testing.assert_allclose(b.detach().numpy(), a.detach().numpy(), rtol=0, atol=ATOL)
+
+
+def test_switched_off_runs_sb3s_update():
+    sb3, lean = _pair()
+    assert supported(lean.policy)
+    lean.fast_update = False  # what TrainConfig(fast_update=False) (--no-fast-update) sets
+    _update_both(sb3, lean)
+    for a, b in zip(sb3.policy.parameters(), lean.policy.parameters(), strict=True):
+        assert th.equal(a, b)  # SB3's own arithmetic, bit for bit
+    # runs stored before the setting existed were trained, and resume, with SB3's update
+    assert TrainConfig().fast_update and not TrainConfig.from_dict({}).fast_update
 
 
 def test_unsupported_policy_runs_sb3s_update():

@@ -251,6 +251,10 @@ class TrainConfig(PPOSettings):
     overlap: bool = False
     """collect the next rollout in a second process while the networks update (one update of
     policy lag, values from the current critic; train/learners/sb3/overlap.py); uses a second core"""
+    fast_update: bool = True
+    """run SB3's PPO update (PPO.train) with its passes written out (train/learners/sb3/fast_update.py:
+    the same loss, minibatches and optimizer, the numbers up to float32 rounding; MLP policies with a
+    Gaussian only, others always run SB3's); --no-fast-update: SB3's own"""
 
     def validate(self) -> None:
         super().validate()
@@ -258,7 +262,7 @@ class TrainConfig(PPOSettings):
         _check_choice("critic_state", self.critic_state, CRITIC_STATES)
         if self.action == "wrench" and self.mode != "centralized":
             raise ValueError(f"action='wrench' needs mode='centralized', got mode={self.mode!r}")
-        _check_bools(self, ("residual", "stagger", "norm_obs", "norm_reward", "overlap"))
+        _check_bools(self, ("residual", "stagger", "norm_obs", "norm_reward", "overlap", "fast_update"))
         _check_ints(self, ("n_envs", "n_steps", "n_minibatches", "eval_episodes", "torch_threads",
                            "sim_threads"), 1)
         _check_ints(self, ("eval_freq",), 0)
@@ -284,8 +288,9 @@ class TrainConfig(PPOSettings):
 
     @classmethod
     def _old_run_defaults(cls) -> dict[str, Any]:
-        # runs written before a key existed were trained with the legacy recipe and the whole state
-        return {**LEGACY, "critic_state": "state"}
+        # runs written before a key existed were trained with the legacy recipe, the whole state
+        # and SB3's own update
+        return {**LEGACY, "critic_state": "state", "fast_update": False}
 
     @classmethod
     def recipe(cls, name: str = "fast", **overrides: Any) -> TrainConfig:

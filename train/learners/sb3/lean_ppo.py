@@ -49,7 +49,7 @@ class LeanPPO(PPO):
         self._mlp_update: MlpUpdate | None = None
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "rollout_worker", "_mlp_update"]
+        return [*super()._excluded_save_params(), "rollout_worker", "_mlp_update", "fast_update"]
 
     @contextlib.contextmanager
     def _timed(self, phase: str) -> Iterator[None]:

@@ -127,6 +127,7 @@ class _Training:
             gae_lambda=tc.gae_lambda, clip_range=tc.clip_range, ent_coef=tc.ent_coef,
             vf_coef=tc.vf_coef, max_grad_norm=tc.max_grad_norm, policy_kwargs=kw,
             tensorboard_log=str(out / "tb"), seed=self.run_seed, verbose=0, device="cpu")
+        self.model.fast_update = tc.fast_update
         if resume:
             ckpt = latest(out)[1]  # the last complete checkpoint (model + statistics of one step)
             self.model.set_parameters(str(ckpt / MODEL), exact_match=True, device="cpu")
