@@ -120,7 +120,7 @@ def _wrap_fast(ph: Phases, model) -> None:
     for name in ("_tanh_backward", "_threshold_backward"):
         ph.wrap(fu, name, "backward: bias sums, activation derivatives")
     ph.wrap(th, "sum", "backward: bias sums, activation derivatives")
-    ph.wrap(th.nn.utils, "clip_grad_norm_", "gradient clipping")
+    ph.wrap(fu.MlpUpdate, "_clip_grad_norm", "gradient clipping")
     ph.wrap(model.policy.optimizer, "step", "optimizer (Adam step)")
 
 

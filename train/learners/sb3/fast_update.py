@@ -26,6 +26,7 @@ Anything else (other extractors, distributions, recurrent policies, SDE) is not
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch as th
@@ -281,12 +282,16 @@ class _Net:
                 h.relu_()
         return [*ins, h]
 
-    def head_args(self, ins: list[th.Tensor]) -> tuple[np.ndarray, ...]:
-        """This net's tuple of :func:`_heads_and_loss` (the head's input, weights, gradients)."""
-        m, head = ins[-1].shape[0], self.head
-        dz = self.buffers(m)[1][-1] if self.layers else th.empty(0, 0)
-        return (ins[-1].numpy(), head.weight.detach().numpy(), head.bias.detach().numpy(),
-                dz.numpy() if self.layers else np.empty((m, ins[-1].shape[1]), np.float32),
+    def head_args(self, x: th.Tensor) -> tuple[np.ndarray, ...]:
+        """This net's tuple of :func:`_heads_and_loss` for the minibatch input ``x`` (the head's
+        input: the last layer's output buffer, or ``x`` without hidden layers; weights, gradients)."""
+        head, m = self.head, x.shape[0]
+        if self.layers:
+            outs, grads = self.buffers(m)
+            h, dz = outs[-1].numpy(), grads[-1].numpy()
+        else:
+            h, dz = x.numpy(), np.empty((m, head.in_features), np.float32)
+        return (h, head.weight.detach().numpy(), head.bias.detach().numpy(), dz,
                 head.weight.grad.numpy(), head.bias.grad.numpy(), self.act)
 
     def backward(self, ins: list[th.Tensor]) -> None:
@@ -342,6 +347,57 @@ class MlpUpdate:
             data[k] = data[k].reshape(n)
         return data
 
+    def _minibatches(self, epoch_data: dict[str, th.Tensor], batch_size: int) -> list[tuple]:
+        """Per minibatch of the epoch buffers (the same slices every epoch): the actor's and the
+        critic's input and :func:`_heads_and_loss`'s arguments, built once per update."""
+        n, out = epoch_data["observations"].shape[0], []
+        for s in range(0, n, batch_size):
+            mb = {k: v[s:s + batch_size] for k, v in epoch_data.items()}
+            x = mb["observations"]
+            x_pi = x if self.actor_cols is None else x[:, :self.actor_cols]
+            batch = tuple(mb[k].numpy() for k in ("actions", "log_probs", "advantages", "returns", "values"))
+            out.append((x_pi, x, self.actor.head_args(x_pi), self.critic.head_args(x), batch))
+        return out
+
+    def _clip_grad_norm(self, max_norm: float) -> None:
+        """``th.nn.utils.clip_grad_norm_(params, max_norm)``: the same operations as its foreach
+        path on one device and dtype (so the same numbers), without its per-call grouping."""
+        grads = self.grads
+        total = th.linalg.vector_norm(th.stack(th._foreach_norm(grads, 2.0)), 2.0)
+        th._foreach_mul_(grads, th.clamp(max_norm / (total + 1e-6), max=1.0))
+
+    def _adam_step(self) -> Callable[[], None]:
+        """The policy optimizer's ``step``, or, for a fused Adam whose state exists (after its
+        first step), the two kernels that step runs (``torch.optim.adam._fused_adam``: the
+        steps counted, then ``torch._fused_adam_``, on the same lists in the same order: the same
+        numbers) without the per-call grouping, hooks and profiler records around them."""
+        opt = self.policy.optimizer
+        from torch.optim import optimizer as optim_module
+        groups = opt.param_groups
+        g = groups[0] if len(groups) == 1 else {}
+        plain = (type(opt) is th.optim.Adam and g.get("fused") and not g.get("amsgrad") and not g.get("maximize")
+                 and not g.get("decoupled_weight_decay") and not g.get("capturable")
+                 and not g.get("differentiable") and not opt._optimizer_step_pre_hooks
+                 and not opt._optimizer_step_post_hooks and not optim_module._global_optimizer_pre_hooks
+                 and not optim_module._global_optimizer_post_hooks
+                 and not any(isinstance(b, th.Tensor) for b in g["betas"])
+                 and all(p in opt.state and p.grad is not None for p in g["params"]))
+        if not plain:
+            return opt.step
+        params = list(g["params"])
+        grads = [p.grad for p in params]
+        state = [opt.state[p] for p in params]
+        exp_avgs, exp_avg_sqs = [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state]
+        steps = [s["step"] for s in state]
+
+        def step() -> None:
+            beta1, beta2 = g["betas"]
+            th._foreach_add_(steps, 1)
+            th._fused_adam_(params, grads, exp_avgs, exp_avg_sqs, [], steps, amsgrad=False, lr=g["lr"],
+                            beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"], eps=g["eps"],
+                            maximize=False, grad_scale=None, found_inf=None)
+        return step
+
     def run(self, rb, n_epochs: int, batch_size: int, coefs: np.ndarray, max_grad_norm: float,
             target_kl: float | None) -> tuple[dict[str, list[float]], int]:
         """All epochs of one update on the rollout buffer ``rb``. ``coefs`` as
@@ -353,10 +409,13 @@ class MlpUpdate:
         for p in self.params:  # gradients written in place (SB3's zero_grad would set None)
             if p.grad is None:
                 p.grad = th.zeros_like(p)
+        self.grads = [p.grad for p in self.params]
         epoch_data = {k: th.empty_like(v) for k, v in data.items()}
+        minibatches = self._minibatches(epoch_data, batch_size)
+        step = self._adam_step() if optimizer.state else None
         log_std, g_log_std = policy.log_std.detach().numpy(), policy.log_std.grad.numpy()
-        stats = np.zeros(len(STATS))
-        hist: dict[str, list[float]] = {k: [] for k in STATS}
+        stats = np.zeros((n_epochs * len(minibatches), len(STATS)))
+        done = kl_from = 0
         epochs = 0
         with th.no_grad():
             for _ in range(n_epochs):
@@ -364,25 +423,26 @@ class MlpUpdate:
                 idx = th.from_numpy(np.random.permutation(n))  # as RolloutBuffer.get draws it
                 for k, v in data.items():
                     th.index_select(v, 0, idx, out=epoch_data[k])
-                hist["approx_kl"] = []
+                kl_from = done
                 stop = False
-                for s in range(0, n, batch_size):
-                    mb = {k: v[s:s + batch_size] for k, v in epoch_data.items()}
-                    x = mb["observations"]
-                    pi_ins = self.actor.forward(x if self.actor_cols is None else x[:, :self.actor_cols])
+                for x_pi, x, actor_args, critic_args, batch in minibatches:
+                    pi_ins = self.actor.forward(x_pi)
                     vf_ins = self.critic.forward(x)
-                    batch = tuple(mb[k].numpy() for k in ("actions", "log_probs", "advantages", "returns", "values"))
-                    _heads_and_loss(self.actor.head_args(pi_ins), self.critic.head_args(vf_ins), batch,
-                                    log_std, g_log_std, coefs, stats)
-                    for k, v in zip(STATS, stats):
-                        hist[k].append(float(v))
-                    if target_kl is not None and stats[4] > 1.5 * target_kl:
+                    _heads_and_loss(actor_args, critic_args, batch, log_std, g_log_std, coefs, stats[done])
+                    done += 1
+                    if target_kl is not None and stats[done - 1, 4] > 1.5 * target_kl:
                         stop = True
                         break
                     self.actor.backward(pi_ins[:-1])
                     self.critic.backward(vf_ins[:-1])
-                    th.nn.utils.clip_grad_norm_(self.params, max_grad_norm)
-                    optimizer.step()
+                    self._clip_grad_norm(max_grad_norm)
+                    if step is None:
+                        optimizer.step()  # its first: creates the state
+                        step = self._adam_step()
+                    else:
+                        step()
                 if stop:
                     break
+        hist = {k: stats[:done, j].tolist() for j, k in enumerate(STATS)}
+        hist["approx_kl"] = stats[kl_from:done, 4].tolist()
         return hist, epochs
