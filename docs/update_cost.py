@@ -121,7 +121,9 @@ def _wrap_fast(ph: Phases, model) -> None:
         ph.wrap(fu, name, "backward: bias sums, activation derivatives")
     ph.wrap(th, "sum", "backward: bias sums, activation derivatives")
     ph.wrap(fu.MlpUpdate, "_clip_grad_norm", "gradient clipping")
-    ph.wrap(model.policy.optimizer, "step", "optimizer (Adam step)")
+    ph.wrap(model.policy.optimizer, "step", "optimizer (Adam step)")  # its first step
+    for name in ("_fused_adam_", "_foreach_add_"):  # then its kernels, called directly
+        ph.wrap(th, name, "optimizer (Adam step)")
 
 
 def _matmul_shapes(dims_pi: list[int], dims_vf: list[int], m: int) -> list[tuple[int, int, int]]:
