@@ -36,6 +36,7 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
 from torch import nn
+from torch.optim import optimizer as optim_module
 
 from train.learners.sb3.networks import SliceExtractor, _CTDEMlp
 
@@ -372,7 +373,6 @@ class MlpUpdate:
         steps counted, then ``torch._fused_adam_``, on the same lists in the same order: the same
         numbers) without the per-call grouping, hooks and profiler records around them."""
         opt = self.policy.optimizer
-        from torch.optim import optimizer as optim_module
         groups = opt.param_groups
         g = groups[0] if len(groups) == 1 else {}
         plain = (type(opt) is th.optim.Adam and g.get("fused") and not g.get("amsgrad") and not g.get("maximize")
