@@ -177,6 +177,7 @@ class CoopPushCore(FrictionParams):
                              self._vx, self._vy, float(cfg.body.radius), self._radius, self.W, self._Lobs,
                              float(cfg.body.mass), float(cfg.body.inertia), float(cfg.mu_f))
         self._entries: dict[Any, Any] = {}
+        self._phase_timers: np.ndarray | None = None  # per-phase cycle counters (phase_timers.attach)
         self._bundle()
         self._scratch: Outputs | None = None  # result arrays of the single-env path (step_single), reused
 
@@ -219,7 +220,7 @@ class CoopPushCore(FrictionParams):
         self._fr = Friction(self.mass, self.inertia, self.mu, self.mu_f_true, self.sF, self.sT, self._mu_f_scale,
                             self._mass_scale, self.cw, self._cw32, self._coef, self._lam, self._centre, self._stick)
         self._solver = Solver(float(cfg.physics_dt), int(cfg.n_substeps), self._l2, FRICTION_EPS**2, NEWTON_MAX_ITER,
-                              NEWTON_TOL, self._newton_cache)
+                              NEWTON_TOL, self._newton_cache, self._phase_timers)
 
     def _outputs(self, n: int, obs: np.ndarray | None = None) -> Outputs:
         """Fresh result arrays for a kernel call over ``n`` envs (``obs`` to write into)."""

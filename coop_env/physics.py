@@ -29,18 +29,53 @@ allocate a (B, K) temporary per operation); the same source serves B = 1 and lar
 
 from __future__ import annotations
 
+import ctypes
+import importlib.metadata
 import math
 import os
+import sys
 
 import numba
 import numpy as np
 from numba import njit
 
 from .layout import N_PASS_TERMS, WARM_PASS, WARM_TWIST, WARM_VALID
+from .phase_timers import CELLS, phase_add, phase_start
+
+
+def _load_tbb() -> bool:
+    """Make ``libtbb.so.12`` loadable for numba's TBB layer; returns whether it is.
+
+    The ``tbb`` wheel installs the library into ``<prefix>/lib``, which the dynamic loader does not
+    search for a virtual environment's Python, so numba silently fell back to its workqueue layer
+    (docs/performance.md, "Where the fixed cost went"). Loaded by path from the wheel's files, the
+    library then satisfies numba's own lookup by name."""
+    if not sys.platform.startswith("linux"):
+        return False
+    name = "libtbb.so.12"
+    try:
+        ctypes.CDLL(name)
+        return True
+    except OSError:
+        pass
+    try:
+        files = importlib.metadata.distribution("tbb").files or []
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    for f in files:
+        if f.name == name:
+            try:
+                ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
+                return True
+            except OSError:
+                return False
+    return False
+
 
 if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     # TBB (a dependency where wheels exist), else numba's workqueue; not OpenMP: numba would share
     # torch's libgomp and its spinning workers slow torch 4x on 2 cores (docs/performance.md)
+    _load_tbb()
     numba.config.THREADING_LAYER_PRIORITY = ["tbb", "workqueue", "omp"]
 
 __all__ = ["stick_hull"]
@@ -131,12 +166,13 @@ def _objective(x0, x1, x2, sx, sy, sw, mx, mw, h, dt):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _implicit_friction(x, dterms, target, mx, mw, cells, h, limits):
+def _implicit_friction(x, dterms, target, mx, mw, cells, h, limits, timers, b):
     """Newton solve of the backward-Euler friction step ``argmin 1/2 |v - v*|^2_M + h D(v)`` from
     the start twist ``x`` whose dissipation terms ``dterms`` are known, with ``target = v*``, the
     metric ``M = diag(mx, mx, mw)`` and ``cells = (r_x, r_y, c_k, l^2, eps^2)`` of ``D``, with Armijo
     backtracking; each trial point costs one pass over the cells. ``limits = (max passes, tol,
-    accept_tol)``. Returns ``(v+, the last evaluated point and its dissipation terms, passes)``."""
+    accept_tol)``; ``timers`` (``phase_timers``) counts the cell passes of env ``b``. Returns
+    ``(v+, the last evaluated point and its dissipation terms, passes)``."""
     x0, x1, x2 = x
     sx, sy, sw = target
     rx, ry, c, l2, eps2 = cells
@@ -160,7 +196,9 @@ def _implicit_friction(x, dterms, target, mx, mw, cells, h, limits):
             y0 = x0 + t * d0
             y1 = x1 + t * d1
             y2 = x2 + t * d2
+            t_cells = phase_start(timers)
             ydt = _dissipation_terms(y0, y1, y2, rx, ry, c, l2, eps2)
+            phase_add(timers, b, CELLS, t_cells)
             r = _objective(y0, y1, y2, sx, sy, sw, mx, mw, h, ydt)
             it += 1
             # Armijo with the float32 rounding of the two dissipation sums allowed (else the
@@ -192,7 +230,7 @@ def _sticks(fx, fy, tz, st):
     return dx * dx + dy * dy <= flim * flim * (1.0 - 1e-9)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _integrate_env(b, state, fr, geo, solver, out):
     """Advance env ``b``'s pose ``state.q[b]`` and world velocity ``state.v[b]`` in place over
     ``solver.n_sub`` physics steps of ``solver.h`` under the body-frame finger wrench ``out.fb[b]``
@@ -207,6 +245,7 @@ def _integrate_env(b, state, fr, geo, solver, out):
     mass, inertia, cw, sF, sT, stick = fr.mass, fr.inertia, fr.cw32, fr.sF, fr.sT, fr.stick
     rx, ry, radius = geo.rx32, geo.ry32, geo.cell_radius
     cache, h, n_sub, l2, eps2 = solver.cache, solver.h, solver.n_sub, solver.l2, solver.eps2
+    timers = solver.timers
     max_iter, tol = solver.max_iter, solver.tol
     fric, power, iters = out.fric, out.power, out.iters
     m = mass[b]
@@ -262,10 +301,12 @@ def _integrate_env(b, state, fr, geo, solver, out):
         # Newton starts from the previous substep's midpoint, whose cell pass is cached.
         if not have:
             c0, c1, c2 = vx, vy, w
+            t_cells = phase_start(timers)
             cdt = _dissipation_terms(c0, c1, c2, rx, ry, c, l2, eps2)
+            phase_add(timers, b, CELLS, t_cells)
             npass += 1
         u0, u1, u2, c0, c1, c2, cdt, it = _implicit_friction((c0, c1, c2), cdt, (sx, sy, sw), mx, mw, cells, hh,
-                                                             limits)
+                                                             limits, timers, b)
         have = True
         fx = m * (u0 - sx) / hh
         fy = m * (u1 - sy) / hh
@@ -275,7 +316,7 @@ def _integrate_env(b, state, fr, geo, solver, out):
             # stuck at the midpoint: stay on the stick branch (no extrapolated reversal)
             x0, x1, x2, c0, c1, c2, cdt, it2 = _implicit_friction(
                 (c0, c1, c2), cdt, (u0 + hh * fb[b, 0] / m, u1 + hh * fb[b, 1] / m, u2 + hh * fb[b, 2] / inertia_b),
-                mx, mw, cells, hh, limits)
+                mx, mw, cells, hh, limits, timers, b)
             it += it2
             if abs(x0) + abs(x1) + abs(x2) * radius < rest_speed:
                 # regularised creep below the limit: the exact Coulomb solution is rest

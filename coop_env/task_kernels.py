@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from .friction import GRAVITY, fit_field, uniform_loads
+from .jit import borrow
 from .layout import (
     ERR_ENTRIES,
     OBS_BASE,
@@ -29,6 +30,17 @@ from .layout import (
     REWARD_THETA_SCALE,
     action_to_force,
     clip_to_cone,
+)
+from .phase_timers import (
+    FORCES,
+    PHYSICS,
+    POST,
+    REFERENCE,
+    RESET_DRAWS,
+    RESET_FIT,
+    RESET_WEIGHTS,
+    phase_add,
+    phase_start,
 )
 from .physics import _integrate_env, stick_hull
 from .presets import N_NORMAL, N_UNIFORM, draw_friction
@@ -39,6 +51,10 @@ PI = math.pi
 _ERR0, _N_ERR = ERR_ENTRIES.start, ERR_ENTRIES.stop - ERR_ENTRIES.start  # the entries err_integral integrates
 #: threaded kernels from this batch size on (below it starting the pool costs more than it saves)
 PARALLEL_MIN_BATCH = 64
+#: envs per call of the per-env code in the threaded step and reset kernels (a call that is passed
+#: the bundles reference-counts each of their arrays; ``jit.borrow``)
+ENV_BLOCK = 16
+RESET_BLOCK = 4
 
 #: the batched episode state (B, ...): pose q and world velocity v (X, Y, theta), time, control
 #: steps, reference parameters (B, 3, N_PARAMS), last finger forces (B, N, 2) (F_n, F_t), done
@@ -58,9 +74,10 @@ Friction = namedtuple("Friction", ["mass", "inertia", "mu", "mu_f_true", "sF", "
 #: per-finger observation rows Lobs (N, 4); the nominal body mass, inertia and finger mu_f
 Geometry = namedtuple("Geometry", ["px", "py", "rx32", "ry32", "r", "inv_r", "areas", "vx", "vy", "body_radius",
                                    "cell_radius", "W", "Lobs", "body_mass", "body_inertia", "mu_f"])
-#: physics step h, substeps per control step, smoothing l^2, regularisation eps^2, Newton's limits and
-#: its warm-start cache (B, layout.WARM_START_DIM), slots named by ``layout.WARM_START``
-Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache"])
+#: physics step h, substeps per control step, smoothing l^2, regularisation eps^2, Newton's limits,
+#: its warm-start cache (B, layout.WARM_START_DIM), slots named by ``layout.WARM_START``, and the phase
+#: counters (None: compiled out; ``phase_timers``)
+Solver = namedtuple("Solver", ["h", "n_sub", "l2", "eps2", "max_iter", "tol", "cache", "timers"])
 #: action bound and mapping, control period, episode length, termination, reward weights (4,),
 #: force normaliser, observation scales (5,)
 TaskSpec = namedtuple("TaskSpec", ["f_max", "control_dt", "max_cycles", "use_term", "term_pos", "term_theta",
@@ -78,8 +95,11 @@ def _wrap(a):
     return (a + PI) % (2.0 * PI) - PI
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _reference_env(params, t, b, qd, dqd, ddqd):
+    """``q_d, q_d', q_d''`` of env ``b`` at its time (the family of ``trajectories.evaluate``).
+    Sinusoids of zero amplitude are skipped (most tasks use one of three per axis): adding their
+    zero terms would change nothing but the sign of a zero velocity (a draw of probability 2^-53)."""
     tb = t[b]
     for ax in range(3):
         p = params[b, ax]
@@ -88,6 +108,8 @@ def _reference_env(params, t, b, qd, dqd, ddqd):
         ddq = 0.0
         for j in range(N_SIN):
             a, w = p[AMP + j], p[FREQ + j]
+            if a == 0.0:
+                continue
             arg = w * tb + p[PHASE + j]
             sn, cs = math.sin(arg), math.cos(arg)
             q += a * sn
@@ -128,12 +150,15 @@ def _forces_env(b, actions, normalized, state, fr, geo, task, out):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _post_env(b, state, geo, task, out):
+def _post_env(b, state, geo, task, out, timers):
     """Reference, errors, reward, termination and observations of env ``b`` after its step."""
     q, v, forces, steps = state.q, state.v, state.forces, state.steps
     qd, dqd, ddqd, obs = out.qd, out.dqd, out.ddqd, out.obs
     weights, scales, Lobs = task.weights, task.scales, geo.Lobs
+    t0 = phase_start(timers)
     _reference_env(state.params, state.t, b, qd, dqd, ddqd)
+    phase_add(timers, b, REFERENCE, t0)
+    t0 = phase_start(timers)
     N = forces.shape[1]
     ex0 = q[b, 0] - qd[b, 0]
     ey0 = q[b, 1] - qd[b, 1]
@@ -198,6 +223,15 @@ def _post_env(b, state, geo, task, out):
             o[OBS_SHARED + k] = Lobs[i, k]
         for k in range(N):  # one-hot agent index
             o[OBS_BASE + k] = 1.0 if k == i else 0.0
+    phase_add(timers, b, POST, t0)
+
+
+@njit(cache=True, error_model="numpy")
+def _post_envs(lo, hi, ids, state, geo, task, out):
+    """:func:`_post_env` for the envs ``ids[lo:hi]`` (bundles borrowed, as in :func:`_step_envs`)."""
+    ids, state, geo, task, out = borrow(ids), borrow(state), borrow(geo), borrow(task), borrow(out)
+    for j in range(lo, hi):
+        _post_env(ids[j], state, geo, task, out, None)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -224,40 +258,56 @@ def _memory_env(b, advance, mem, state, task, out):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def post_parallel(ids, state, geo, task, out):
-    """:func:`_post_env` for the envs ``ids`` (threaded)."""
-    for j in prange(ids.shape[0]):
-        _post_env(ids[j], state, geo, task, out)
+    """:func:`_post_env` for the envs ``ids`` (threaded over blocks of ``ENV_BLOCK``)."""
+    n = ids.shape[0]
+    for k in prange((n + ENV_BLOCK - 1) // ENV_BLOCK):
+        _post_envs(k * ENV_BLOCK, min(n, (k + 1) * ENV_BLOCK), ids, state, geo, task, out)
 
 
 @njit(cache=True, error_model="numpy")
 def post_serial(ids, state, geo, task, out):
-    for j in range(ids.shape[0]):
-        _post_env(ids[j], state, geo, task, out)
+    _post_envs(0, ids.shape[0], ids, state, geo, task, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _step_env(b, actions, normalized, state, fr, geo, solver, task, out):
     """One control step of env ``b``: finger forces and their wrench, the physics over the control
     period, time, then reference, reward and observations."""
+    timers = solver.timers
+    t0 = phase_start(timers)
     _forces_env(b, actions, normalized, state, fr, geo, task, out)
+    phase_add(timers, b, FORCES, t0)
+    t0 = phase_start(timers)
     _integrate_env(b, state, fr, geo, solver, out)
+    phase_add(timers, b, PHYSICS, t0)
     state.t[b] += task.control_dt
     state.steps[b] += 1
-    _post_env(b, state, geo, task, out)
+    _post_env(b, state, geo, task, out, timers)
+
+
+@njit(cache=True, error_model="numpy")
+def _step_envs(lo, hi, actions, normalized, state, fr, geo, solver, task, out):
+    """:func:`_step_env` for the envs ``lo <= b < hi``: one call per block of envs, so the bundles'
+    arrays are passed once per block, not once per env, and borrowed (``jit.borrow``)."""
+    actions, state, fr, geo, solver = borrow(actions), borrow(state), borrow(fr), borrow(geo), borrow(solver)
+    task, out = borrow(task), borrow(out)
+    for b in range(lo, hi):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_parallel(actions, normalized, state, fr, geo, solver, task, out):
-    """One control step of every env (threaded): finger wrench (eq. 4), the dynamics of eq. 1 with the
-    distributed friction (``physics``), time, reference, reward, observations."""
-    for b in prange(actions.shape[0]):
-        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+    """One control step of every env (threaded over blocks of ``ENV_BLOCK`` envs): finger wrench
+    (eq. 4), the dynamics of eq. 1 with the distributed friction (``physics``), time, reference,
+    reward, observations."""
+    B = actions.shape[0]
+    for j in prange((B + ENV_BLOCK - 1) // ENV_BLOCK):
+        _step_envs(j * ENV_BLOCK, min(B, (j + 1) * ENV_BLOCK), actions, normalized, state, fr, geo, solver, task, out)
 
 
 @njit(cache=True, error_model="numpy")
 def step_serial(actions, normalized, state, fr, geo, solver, task, out):
-    for b in range(actions.shape[0]):
-        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+    _step_envs(0, actions.shape[0], actions, normalized, state, fr, geo, solver, task, out)
 
 
 # the twins with the memory channels (a configuration with ``memory``): the step and post kernels above plus
@@ -265,14 +315,14 @@ def step_serial(actions, normalized, state, fr, geo, solver, task, out):
 @njit(cache=True, error_model="numpy", parallel=True)
 def post_memory_parallel(ids, state, geo, task, out, mem):
     for j in prange(ids.shape[0]):
-        _post_env(ids[j], state, geo, task, out)
+        _post_env(ids[j], state, geo, task, out, None)
         _memory_env(ids[j], False, mem, state, task, out)
 
 
 @njit(cache=True, error_model="numpy")
 def post_memory_serial(ids, state, geo, task, out, mem):
     for j in range(ids.shape[0]):
-        _post_env(ids[j], state, geo, task, out)
+        _post_env(ids[j], state, geo, task, out, None)
         _memory_env(ids[j], False, mem, state, task, out)
 
 
@@ -323,20 +373,27 @@ def apply_friction(i, mu_i, sF_i, sT_i, mfs, ms, geo, fr):
     return ok
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _reset_env(j, i, rng, pv, geo, state, fr, solver, u_traj, bad):
     """Start a new episode in env ``i`` (``j``-th of the batch): draw its block of ``N_BLOCKS`` from
     its stream, keep the trajectory uniforms ``u_traj[j]`` (the task samples from them), draw the
     hidden friction under the preset parameters ``pv`` (``presets``) and reset the state."""
+    timers = solver.timers
+    t0 = phase_start(timers)
     u = np.empty(4 * N_BLOCKS)
     draw_stream(i, rng.keys, rng.counters, N_BLOCKS, u)
     z = np.empty(N_NORMAL)
     box_muller(u[N_U:], z)
     u_traj[j, :] = u[:N_DRAWS]
+    phase_add(timers, i, RESET_DRAWS, t0)
+    t0 = phase_start(timers)
     polygon = (geo.body_radius, geo.px, geo.py, geo.areas, geo.vx, geo.vy)
     mu_i, sF_i, sT_i, mfs, ms = draw_friction(pv, u[N_DRAWS:N_U], z, polygon, fr.coef[i], fr.lam[i], fr.cw[i],
                                                fr.centre[i])
+    phase_add(timers, i, RESET_FIT, t0)
+    t0 = phase_start(timers)
     bad[i] = not apply_friction(i, mu_i, sF_i, sT_i, mfs, ms, geo, fr)
+    phase_add(timers, i, RESET_WEIGHTS, t0)
     state.v[i, :] = 0.0
     state.t[i] = 0.0
     state.steps[i] = 0
@@ -345,17 +402,28 @@ def _reset_env(j, i, rng, pv, geo, state, fr, solver, u_traj, bad):
     solver.cache[i, :] = 0.0
 
 
+@njit(cache=True, error_model="numpy")
+def _reset_envs(lo, hi, ids, rng, pv, geo, state, fr, solver, u_traj, bad):
+    """:func:`_reset_env` for the ``j``-th reset envs, ``lo <= j < hi`` (bundles borrowed, as in
+    :func:`_step_envs`)."""
+    ids, rng, pv, geo, state, fr, solver = borrow(ids), borrow(rng), borrow(pv), borrow(geo), borrow(state), \
+        borrow(fr), borrow(solver)
+    u_traj, bad = borrow(u_traj), borrow(bad)
+    for j in range(lo, hi):
+        _reset_env(j, ids[j], rng, pv, geo, state, fr, solver, u_traj, bad)
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def reset_parallel(ids, rng, pv, geo, state, fr, solver, u_traj, bad):
-    """:func:`_reset_env` for every env in ``ids`` (distinct; threaded)."""
-    for j in prange(ids.shape[0]):
-        _reset_env(j, ids[j], rng, pv, geo, state, fr, solver, u_traj, bad)
+    """:func:`_reset_env` for every env in ``ids`` (distinct; threaded over blocks of ``RESET_BLOCK``)."""
+    n = ids.shape[0]
+    for k in prange((n + RESET_BLOCK - 1) // RESET_BLOCK):
+        _reset_envs(k * RESET_BLOCK, min(n, (k + 1) * RESET_BLOCK), ids, rng, pv, geo, state, fr, solver, u_traj, bad)
 
 
 @njit(cache=True, error_model="numpy")
 def reset_serial(ids, rng, pv, geo, state, fr, solver, u_traj, bad):
-    for j in range(ids.shape[0]):
-        _reset_env(j, ids[j], rng, pv, geo, state, fr, solver, u_traj, bad)
+    _reset_envs(0, ids.shape[0], ids, rng, pv, geo, state, fr, solver, u_traj, bad)
 
 
 @njit(cache=True, error_model="numpy")

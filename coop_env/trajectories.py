@@ -20,9 +20,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, typeof
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
-from .jit import entry_point
+from .jit import wrapper_address
 from .registry import Names, Registry
 
 N_SIN = 3
@@ -207,21 +209,49 @@ def _start(ids, u, params, q0, fixed, start):
         q0[i, 2] += -0.05 + 0.1 * u[j, 5]
 
 
-_SAMPLE_ENTRIES: dict[tuple, Callable] = {}
+#: the signature a task's ``sample(u, p)`` is compiled for: ``u`` (N_DRAWS,), ``p`` (3, N_PARAMS), C order
+SAMPLE_SIG = types.void(types.float64[::1], types.float64[:, ::1])
+_SAMPLE_FN = types.FunctionType(SAMPLE_SIG)
+_SAMPLE_ADDRESSES: dict[Callable, int | None] = {}
+
+
+@intrinsic
+def _sampler(typingctx, addr):
+    """A task's compiled ``sample`` as a function value, from the address of its C wrapper."""
+
+    def codegen(context, builder, sig, args):
+        fn = cgutils.create_struct_proxy(_SAMPLE_FN)(context, builder)
+        vp = context.get_value_type(types.voidptr)
+        fn.c_addr = builder.inttoptr(args[0], vp)
+        fn.py_addr = cgutils.get_null_value(vp)
+        fn.jit_addr = cgutils.get_null_value(vp)
+        return fn._getvalue()
+
+    return _SAMPLE_FN(types.intp), codegen
+
+
+@njit(cache=True, error_model="numpy")
+def _sample_rows(addr, ids, u, params):
+    """``sample(u[j], params[ids[j]])`` for every row, ``sample`` given by its wrapper's address."""
+    sample = _sampler(addr)
+    for j in range(ids.shape[0]):
+        sample(u[j], params[ids[j]])
 
 
 def sample_batch(task: Task, ids: np.ndarray, u: np.ndarray, params: np.ndarray, q0: np.ndarray) -> None:
     """Episode parameters ``params[ids]`` (3, N_PARAMS) and start poses ``q0[ids]`` of ``task`` from
-    the rows of ``u`` (len(ids), N_DRAWS) (``ids`` int64, distinct)."""
+    the rows of ``u`` (len(ids), N_DRAWS) (``ids`` int64, distinct). The task's draw runs in one
+    compiled loop over the rows (through its compiled entry's address, ``SAMPLE_SIG``)."""
     _begin(ids, u, params, task.random_pose)
     if ids.shape[0]:
-        args = (u[0], params[0])
-        key = (task.sample, *(typeof(a) for a in args))
-        sample = _SAMPLE_ENTRIES.get(key)
-        if sample is None:  # the compiled entry for these array types: no type dispatch per env
-            sample = _SAMPLE_ENTRIES[key] = entry_point(task.sample, args)
-        for uj, i in zip(u, ids.tolist()):
-            sample(uj, params[i])
+        if task.sample not in _SAMPLE_ADDRESSES:
+            _SAMPLE_ADDRESSES[task.sample] = wrapper_address(task.sample, SAMPLE_SIG)
+        addr = _SAMPLE_ADDRESSES[task.sample]
+        if addr is None:  # not compiled (NUMBA_DISABLE_JIT): one Python call per row
+            for uj, i in zip(u, ids.tolist()):
+                task.sample(uj, params[i])
+        else:
+            _sample_rows(addr, ids, u, params)
     fixed = task.start is not None
     _start(ids, u, params, q0, fixed, np.asarray(task.start if fixed else (0.0, 0.0, 0.0), dtype=float))
 
