@@ -311,33 +311,48 @@ def step_serial(actions, normalized, state, fr, geo, solver, task, out):
 
 
 # the twins with the memory channels (a configuration with ``memory``): the step and post kernels above plus
-# :func:`_memory_env`, so the default configuration runs the kernels above unchanged
-@njit(cache=True, error_model="numpy", parallel=True)
-def post_memory_parallel(ids, state, geo, task, out, mem):
-    for j in prange(ids.shape[0]):
+# :func:`_memory_env`, so the default configuration runs the kernels above unchanged. Threaded over blocks
+# like them: the per-env code must not be inlined into a ``prange`` body (the inlined physics then races)
+@njit(cache=True, error_model="numpy")
+def _post_memory_envs(lo, hi, ids, state, geo, task, out, mem):
+    ids, state, geo, task, out, mem = borrow(ids), borrow(state), borrow(geo), borrow(task), borrow(out), borrow(mem)
+    for j in range(lo, hi):
         _post_env(ids[j], state, geo, task, out, None)
         _memory_env(ids[j], False, mem, state, task, out)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def post_memory_parallel(ids, state, geo, task, out, mem):
+    n = ids.shape[0]
+    for k in prange((n + ENV_BLOCK - 1) // ENV_BLOCK):
+        _post_memory_envs(k * ENV_BLOCK, min(n, (k + 1) * ENV_BLOCK), ids, state, geo, task, out, mem)
 
 
 @njit(cache=True, error_model="numpy")
 def post_memory_serial(ids, state, geo, task, out, mem):
-    for j in range(ids.shape[0]):
-        _post_env(ids[j], state, geo, task, out, None)
-        _memory_env(ids[j], False, mem, state, task, out)
+    _post_memory_envs(0, ids.shape[0], ids, state, geo, task, out, mem)
+
+
+@njit(cache=True, error_model="numpy")
+def _step_memory_envs(lo, hi, actions, normalized, state, fr, geo, solver, task, out, mem):
+    actions, state, fr, geo, solver = borrow(actions), borrow(state), borrow(fr), borrow(geo), borrow(solver)
+    task, out, mem = borrow(task), borrow(out), borrow(mem)
+    for b in range(lo, hi):
+        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
+        _memory_env(b, True, mem, state, task, out)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_memory_parallel(actions, normalized, state, fr, geo, solver, task, out, mem):
-    for b in prange(actions.shape[0]):
-        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
-        _memory_env(b, True, mem, state, task, out)
+    B = actions.shape[0]
+    for j in prange((B + ENV_BLOCK - 1) // ENV_BLOCK):
+        _step_memory_envs(j * ENV_BLOCK, min(B, (j + 1) * ENV_BLOCK), actions, normalized, state, fr, geo, solver,
+                          task, out, mem)
 
 
 @njit(cache=True, error_model="numpy")
 def step_memory_serial(actions, normalized, state, fr, geo, solver, task, out, mem):
-    for b in range(actions.shape[0]):
-        _step_env(b, actions, normalized, state, fr, geo, solver, task, out)
-        _memory_env(b, True, mem, state, task, out)
+    _step_memory_envs(0, actions.shape[0], actions, normalized, state, fr, geo, solver, task, out, mem)
 
 
 @njit(cache=True, error_model="numpy")
