@@ -1,31 +1,44 @@
 """coop-push as a BenchMARL environment (needs ``benchmarl``, ``torchrl`` and ``torch``; imported here
-only): one BenchMARL task per reference task, ``coop_push/<task>`` (``circle``, ``figure8``, ``line``,
-``paper``, ``random``, ``hold``), on the batched :class:`coop_env.torchrl_env.CoopPushTorchRLEnv`.
+only): one BenchMARL task ``coop_push/<task>`` per task of :data:`coop_env.trajectories.TASK_REGISTRY`
+(``circle``, ``figure8``, ``line``, ``paper``, ``random``, ``hold`` and any task registered with
+:func:`coop_env.trajectories.register_task`), on the batched :class:`coop_env.torchrl_env.CoopPushTorchRLEnv`.
 
-Registered the way BenchMARL's "creating a new task" guide describes, from outside its tree:
-:func:`register` appends :class:`CoopPushTask` (the ``Task`` enum) to ``benchmarl.environments.tasks``
-and ``task_config_registry``, stores each task's config schema (``coop_push_<task>_config``, the
-configuration keywords of :func:`coop_env.make_config` with their defaults) in Hydra's ``ConfigStore``,
-and the task yamls live in ``coop_env/benchmarl_conf/task/coop_push/<task>.yaml``. For BenchMARL's
-command line the Hydra search-path plugin ``hydra_plugins.coop_push_benchmarl`` (found by Hydra's
-plugin discovery) calls :func:`register` and adds that folder to the search path, so::
+Registered the way BenchMARL's "creating a new task" guide describes, from outside its tree, by
+:func:`register` (run on import of this module, again by the Hydra plugin, idempotent): the ``Task``
+enum :data:`CoopPushTask` (generated from the task registry: one member per task, its name in upper
+case) goes into ``benchmarl.environments.tasks`` and ``task_config_registry``; the config schema
+:class:`TaskConfig` (every configuration keyword of :func:`coop_env.make_config` with its default)
+is stored in Hydra's ``ConfigStore`` as ``task/coop_push_<task>_config`` and as the task's config
+itself, ``task/coop_push/<task>`` (so no yaml file per task). For BenchMARL's command line the
+Hydra search-path plugin ``hydra_plugins.coop_push_benchmarl`` (found by Hydra's plugin discovery)
+calls :func:`register` and adds :data:`CONF_DIR` (the shipped recipes, ``experiment=coop_push_*``)
+to the search path, so::
 
     python -m benchmarl.run algorithm=mappo task=coop_push/circle task.max_cycles=200
 
 works unchanged. From Python::
 
-    from coop_env.benchmarl_task import CoopPushTask, make_experiment
+    from coop_env.benchmarl_task import make_experiment
     experiment = make_experiment("mappo", "circle", max_n_frames=60_000)
     experiment.run()
 
+A task registered after this module was imported: call :func:`register` again (the enum is then
+rebuilt; read it as ``benchmarl_task.CoopPushTask``).
+
 Layout: one group ``fingers`` (N agents, parameters shared by default), the global state ``state``
 (B, 16 + 2N) for centralized critics (MAPPO, MASAC, MADDPG), continuous actions only (QMIX/VDN and
-the other discrete-action algorithms are refused by BenchMARL). Metrics in the logs (csv and any
-other logger): ``collection/info/pos_err``, ``theta_err``, ``max_normal``, ``friction_power`` (means
-over the collected batch), ``collection/info/max_normal_max`` (its peak), per finger
-``collection/fingers/info/normal_force``; with :class:`CoopPushMetrics` (added by
-:func:`make_experiment`) also ``eval/info/rms_pos_err``, ``rms_theta_err``, ``mean_max_normal`` and
-``peak_normal`` over the evaluation episodes.
+the other discrete-action algorithms are refused by BenchMARL).
+
+Metrics, whatever the entry point (command line, :func:`make_experiment`, ``Experiment(...)``,
+BenchMARL's ``Benchmark``, a reloaded checkpoint), named as ``coop-push evaluate``'s
+(:data:`coop_env.metrics.METRICS`): each iteration ``collection/info/<metric>``, the mean over the
+episodes that ended in the collected batch (stochastic policy; nothing logged when none ended),
+and after each evaluation ``eval/info/<metric>``, the mean over the evaluation episodes; besides
+BenchMARL's own step means of the infos ``collection/info/pos_err``, ``theta_err``, ``max_normal``,
+``friction_power``, ``collection/info/max_normal_max`` (the batch's peak) and per finger
+``collection/fingers/info/normal_force``. The evaluation metrics come from :class:`CoopPushMetrics`,
+a BenchMARL callback that :func:`register` adds to every ``Experiment`` on a coop-push task
+(BenchMARL's command line passes no callbacks), unless one is given already.
 
 A task config with an unknown key or a bad value is refused when the task is built (``TypeError``
 or ``ValueError`` naming the key, the same checks as :func:`coop_env.make_config`).
@@ -33,13 +46,18 @@ or ``ValueError`` naming the key, the same checks as :func:`coop_env.make_config
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
+import inspect
 import sys
 import types
 from collections.abc import Callable, Sequence
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
+import torch
 from benchmarl.environments.common import Task, TaskClass
 from benchmarl.experiment.callback import Callback
 from torchrl.data import Composite
@@ -47,23 +65,36 @@ from torchrl.envs import EnvBase
 
 from .config import DEFAULTS, make_config
 from .layout import agent_names
-from .torchrl_env import ENV_INFO, GROUP, CoopPushTorchRLEnv
+from .torchrl_env import EPISODE, EPISODE_KEYS, GROUP, CoopPushTorchRLEnv
 from .trajectories import TASKS
 
 #: BenchMARL environment name (``task=coop_push/<task>``)
 ENV_NAME = "coop_push"
-#: Hydra config folder holding ``task/coop_push/<task>.yaml``
+#: Hydra config folder added to BenchMARL's search path (the shipped recipes)
 CONF_DIR = Path(__file__).resolve().parent / "benchmarl_conf"
 #: configuration keywords a task config may set (the trajectory is the task's name; no rendering)
 TASK_CONFIG_KEYS = tuple(k for k in DEFAULTS if k not in ("task", "render_mode"))
+#: the episode entries logged as ``collection/info/<key>`` and ``eval/info/<key>``: the metrics of
+#: :data:`coop_env.metrics.METRICS`, ``length`` and ``terminated`` (the fraction terminated)
+LOGGED_METRICS = EPISODE_KEYS
 
-__all__ = ["ENV_NAME", "CONF_DIR", "TASK_CONFIG_KEYS", "TaskConfig", "CoopPushClass", "CoopPushTask",
-           "CoopPushMetrics", "register", "make_experiment"]
+__all__ = ["ENV_NAME", "CONF_DIR", "TASK_CONFIG_KEYS", "LOGGED_METRICS", "TaskConfig", "CoopPushClass",
+           "CoopPushTask", "CoopPushMetrics", "task_enum", "register", "make_experiment"]
 
 #: the task config schema (BenchMARL's optional ``TaskConfig`` dataclass): every keyword, its default
 TaskConfig = dataclasses.make_dataclass(
-    "TaskConfig", [(k, Any, dataclasses.field(default=DEFAULTS[k])) for k in TASK_CONFIG_KEYS])
+    "TaskConfig", [(k, Any, dataclasses.field(default_factory=functools.partial(copy.deepcopy, DEFAULTS[k])))
+                   for k in TASK_CONFIG_KEYS])
 TaskConfig.__doc__ = "coop-push task config: the keywords of coop_env.make_config (task and render_mode excepted)."
+TaskConfig.__module__ = __name__
+
+
+def _task_name(member_name: str) -> str:
+    """The task registry's name of the enum member ``member_name`` (its name in upper case)."""
+    for t in TASKS:
+        if t.upper() == member_name.upper():
+            return t
+    raise ValueError(f"no coop_push task {member_name.lower()!r}; registered tasks are {list(TASKS)}")
 
 
 def _task_config(name: str, config: dict[str, Any] | None) -> dict[str, Any]:
@@ -71,9 +102,9 @@ def _task_config(name: str, config: dict[str, Any] | None) -> dict[str, Any]:
     config = dict(config or {})
     for bad in ("task", "render_mode"):
         if bad in config:
-            raise ValueError(f"{bad!r} is not a coop_push task config key (the task is {name.lower()!r}, "
+            raise ValueError(f"{bad!r} is not a coop_push task config key (the task is {name!r}, "
                              f"set by task=coop_push/<task>); allowed keys are {list(TASK_CONFIG_KEYS)}")
-    make_config(task=name.lower(), **config)
+    make_config(task=name, **config)
     return config
 
 
@@ -81,10 +112,12 @@ class CoopPushClass(TaskClass):
     """BenchMARL ``TaskClass`` of the coop-push tasks (see module docstring)."""
 
     def __init__(self, name: str, config: dict[str, Any] | None):
-        super().__init__(name, _task_config(name, config))
+        #: the task's name in coop_env's registry (``name`` is the enum member's, in upper case)
+        self.task = _task_name(name)
+        super().__init__(name, _task_config(self.task, config))
 
     def _env_config(self):
-        return make_config(task=self.name.lower(), **self.config)
+        return make_config(task=self.task, **self.config)
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device: Any) -> Callable[[], EnvBase]:
@@ -111,13 +144,13 @@ class CoopPushClass(TaskClass):
     # BenchMARL wants the specs without the batch dimension (the agent dimension stays)
     def observation_spec(self, env: EnvBase) -> Composite:
         spec = env.full_observation_spec_unbatched.clone()
-        for key in ("state", "info", (GROUP, "info")):
+        for key in ("state", "info", EPISODE, (GROUP, "info")):
             del spec[key]
         return spec
 
     def info_spec(self, env: EnvBase) -> Composite | None:
         spec = env.full_observation_spec_unbatched.clone()
-        for key in ("state", "info", (GROUP, "observation")):
+        for key in ("state", "info", EPISODE, (GROUP, "observation")):
             del spec[key]
         return spec
 
@@ -136,89 +169,137 @@ class CoopPushClass(TaskClass):
 
     @staticmethod
     def log_info(batch: Any) -> dict[str, float]:
-        """The peak normal force of the collected batch (the means are logged by BenchMARL)."""
-        return {"collection/info/max_normal_max": batch.get(("next", "info", "max_normal")).max().item()}
+        """``collection/info/<metric>``: the mean over the episodes that ended in ``batch``, and
+        ``collection/info/max_normal_max``, the batch's peak normal force (BenchMARL logs the step
+        means of the infos itself)."""
+        out = {"collection/info/max_normal_max": batch.get(("next", "info", "max_normal")).max().item()}
+        done = batch.get(("next", "done"))[..., 0]
+        if done.any():
+            out.update({f"collection/info/{k}": batch.get(("next", EPISODE, k))[done].mean().item()
+                        for k in LOGGED_METRICS})
+        return out
 
 
-class CoopPushTask(Task):
-    """Enum of the coop-push BenchMARL tasks (``coop_push/<name>``): one per reference task."""
-
-    PAPER = None
-    CIRCLE = None
-    FIGURE8 = None
-    LINE = None
-    RANDOM = None
-    HOLD = None
+class _CoopPushTaskBase(Task):
+    """The methods of :data:`CoopPushTask` (a BenchMARL ``Task`` enum without members)."""
 
     @staticmethod
     def associated_class():
         return CoopPushClass
 
     def get_from_yaml(self, path: str | None = None) -> TaskClass:
-        """The task with its config from ``path`` (default: the shipped
-        ``benchmarl_conf/task/coop_push/<task>.yaml``)."""
+        """The task with the config read from the yaml file ``path``, or (default) with every key at
+        its default (:class:`TaskConfig`; no yaml file is shipped per task)."""
         if path is None:
-            path = str(CONF_DIR / "task" / ENV_NAME / f"{self.name.lower()}.yaml")
+            return self.get_task(dataclasses.asdict(TaskConfig()))
         return super().get_from_yaml(path)
 
 
-assert {t.name.lower() for t in CoopPushTask} == set(TASKS), "CoopPushTask must list coop_env's TASKS"
+_ENUMS: dict[tuple[str, ...], type[Enum]] = {}
+
+
+def task_enum() -> type[Enum]:
+    """The BenchMARL ``Task`` enum of the registered tasks (members: the names in upper case),
+    generated from :data:`coop_env.trajectories.TASK_REGISTRY` (rebuilt when it changed)."""
+    names = tuple(TASKS)
+    if names not in _ENUMS:
+        upper = [n.upper() for n in names]
+        clash = sorted({n for n in names if upper.count(n.upper()) > 1})
+        if clash:
+            raise ValueError(f"tasks {clash} differ only in case; BenchMARL names tasks in lower case")
+        _ENUMS[names] = _CoopPushTaskBase("CoopPushTask", upper, module=__name__, qualname="CoopPushTask")
+        _ENUMS[names].__doc__ = "Enum of the coop-push BenchMARL tasks (``coop_push/<name>``), one per registered task."
+    return _ENUMS[names]
+
+
+#: the ``Task`` enum of the tasks registered when this module was imported or :func:`register` last ran
+CoopPushTask = task_enum()
 
 
 class CoopPushMetrics(Callback):
-    """Logs the evaluation episodes' tracking errors and normal forces, named as ``coop-push
-    evaluate``'s metrics but over all steps of the evaluation episodes together:
-    ``eval/info/rms_pos_err`` (m), ``eval/info/rms_theta_err`` (rad), ``eval/info/mean_max_normal``
-    and ``eval/info/peak_normal`` (mean and peak of the largest normal force per step, N; eq. 2)."""
+    """Logs ``eval/info/<metric>`` after each evaluation: the mean over the evaluation episodes of
+    each metric of :data:`LOGGED_METRICS` (``rms_pos_err``, ``rms_theta_err``, ``mean_max_normal``,
+    ``peak_normal``, ``final_pos_err``, ``final_theta_err``, ``success``, ``return``, ``length``,
+    ``terminated``),
+    each episode's value defined as by ``coop-push evaluate`` (the env's ``("episode", <metric>)`` at
+    the episode's first ``done``)."""
 
     def on_evaluation_end(self, rollouts: list) -> None:
-        import torch
+        values: dict[str, list[float]] = {k: [] for k in LOGGED_METRICS}
+        for r in rollouts:
+            if ("next", EPISODE, "rms_pos_err") not in r.keys(True):
+                return
+            done = r.get(("next", "done")).reshape(-1).nonzero()
+            t = int(done[0]) if done.numel() else r.shape[0] - 1
+            for k in LOGGED_METRICS:
+                values[k].append(float(r.get(("next", EPISODE, k))[t]))
+        if rollouts:
+            self.experiment.logger.log({f"eval/info/{k}": float(torch.tensor(v).mean()) for k, v in values.items()},
+                                       step=self.experiment.n_iters_performed)
 
-        if not rollouts or ("next", "info", "pos_err") not in rollouts[0].keys(True):
-            return
-        info = {k: torch.cat([r.get(("next", "info", k)).reshape(-1) for r in rollouts]) for k in ENV_INFO}
-        self.experiment.logger.log({
-            "eval/info/rms_pos_err": info["pos_err"].square().mean().sqrt().item(),
-            "eval/info/rms_theta_err": info["theta_err"].square().mean().sqrt().item(),
-            "eval/info/mean_max_normal": info["max_normal"].mean().item(),
-            "eval/info/peak_normal": info["max_normal"].max().item(),
-        }, step=self.experiment.n_iters_performed)
 
-
-def _schema_modules() -> None:
+def _schema_modules(enum: type[Enum]) -> None:
     """Make ``benchmarl.environments.coop_push.<task>.TaskConfig`` importable, where BenchMARL's
     ``_get_task_config_class`` looks for a task's schema (no warning about missing type checks)."""
     pkg_name = f"benchmarl.environments.{ENV_NAME}"
     pkg = sys.modules.get(pkg_name) or types.ModuleType(pkg_name)
     pkg.__path__ = []  # a package without files: only the submodules below
     sys.modules[pkg_name] = pkg
-    for t in CoopPushTask:
+    for t in enum:
         mod = types.ModuleType(f"{pkg_name}.{t.name.lower()}")
         mod.TaskConfig = TaskConfig
         sys.modules[mod.__name__] = mod
         setattr(pkg, t.name.lower(), mod)
 
 
+def _add_metrics_callback() -> None:
+    """Give every BenchMARL ``Experiment`` on a coop-push task a :class:`CoopPushMetrics` callback
+    (unless it has one), wrapping ``Experiment.__init__`` once."""
+    from benchmarl.experiment import Experiment
+
+    init = Experiment.__init__
+    if getattr(init, "_coop_push_metrics", False):
+        return
+    signature = inspect.signature(init)
+
+    @functools.wraps(init)
+    def __init__(*args: Any, **kwargs: Any) -> None:
+        bound = signature.bind(*args, **kwargs)
+        task, callbacks = bound.arguments.get("task"), list(bound.arguments.get("callbacks") or ())
+        if isinstance(task, (CoopPushClass, _CoopPushTaskBase)) and not any(
+                isinstance(c, CoopPushMetrics) for c in callbacks):
+            bound.arguments["callbacks"] = [*callbacks, CoopPushMetrics()]
+        init(*bound.args, **bound.kwargs)
+
+    __init__._coop_push_metrics = True
+    Experiment.__init__ = __init__
+
+
 def register() -> None:
-    """Add the coop-push tasks to BenchMARL's registries (idempotent): ``benchmarl.environments.tasks``,
-    ``task_config_registry`` (``"coop_push/<task>"``), the schema registry and Hydra's ``ConfigStore``
-    (``task/coop_push_<task>_config``) when Hydra is installed."""
+    """Add the registered coop-push tasks to BenchMARL's registries (idempotent; again after a task
+    was registered): ``benchmarl.environments.tasks``, ``task_config_registry``
+    (``"coop_push/<task>"``), the schema registry, Hydra's ``ConfigStore`` (``task/coop_push/<task>``
+    and ``task/coop_push_<task>_config``) when Hydra is installed, and the metrics callback."""
     import benchmarl.environments as envs
 
-    if CoopPushTask not in envs.tasks:
-        envs.tasks.append(CoopPushTask)
-    _schema_modules()
-    for t in CoopPushTask:
+    global CoopPushTask
+    enum = CoopPushTask = task_enum()
+    envs.tasks[:] = [t for t in envs.tasks if not (isinstance(t, type) and issubclass(t, _CoopPushTaskBase))]
+    envs.tasks.append(enum)
+    _schema_modules(enum)
+    for t in enum:
         full = f"{ENV_NAME}/{t.name.lower()}"
         envs.task_config_registry[full] = t
         envs._task_class_registry[full.replace("/", "_")] = TaskConfig
+    _add_metrics_callback()
     try:
         from hydra.core.config_store import ConfigStore
     except ImportError:
         return
     cs = ConfigStore.instance()
-    for t in CoopPushTask:
+    for t in enum:
         cs.store(name=f"{ENV_NAME}_{t.name.lower()}_config", group="task", node=TaskConfig)
+        cs.store(name=t.name.lower(), group=f"task/{ENV_NAME}", node=TaskConfig)
 
 
 def make_experiment(algorithm: str = "mappo", task: str = "circle", seed: int = 0,
@@ -228,7 +309,7 @@ def make_experiment(algorithm: str = "mappo", task: str = "circle", seed: int = 
     ``isac``, ``maddpg``, ``iddpg``) on ``coop_push/<task>``, every config from BenchMARL's yamls
     (MLP actor and critic) except ``task_config`` (coop-push keywords) and ``experiment`` (fields of
     BenchMARL's ``ExperimentConfig``, e.g. ``max_n_frames``; ``loggers`` defaults to ``["csv"]``
-    here, BenchMARL's yaml also asks for wandb). Adds :class:`CoopPushMetrics` to ``callbacks``."""
+    here, BenchMARL's yaml also asks for wandb)."""
     from benchmarl.algorithms import algorithm_config_registry
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
@@ -237,8 +318,8 @@ def make_experiment(algorithm: str = "mappo", task: str = "circle", seed: int = 
     if algorithm not in algorithm_config_registry:
         raise ValueError(f"algorithm must be one of {sorted(algorithm_config_registry)}, got {algorithm!r}")
     if task not in TASKS:
-        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-    t = CoopPushTask[task.upper()]
+        raise ValueError(f"task must be one of {list(TASKS)}, got {task!r}")
+    t = task_enum()[task.upper()]
     task_obj = t.get_from_yaml() if task_config is None else t.get_task(
         {**t.get_from_yaml().config, **task_config})
     exp_cfg = ExperimentConfig.get_from_yaml()
@@ -251,4 +332,7 @@ def make_experiment(algorithm: str = "mappo", task: str = "circle", seed: int = 
         exp_cfg.save_folder = str(save_folder)
     return Experiment(task=task_obj, algorithm_config=algorithm_config_registry[algorithm].get_from_yaml(),
                       model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
-                      seed=seed, config=exp_cfg, callbacks=[*callbacks, CoopPushMetrics()])
+                      seed=seed, config=exp_cfg, callbacks=list(callbacks))
+
+
+register()

@@ -12,7 +12,17 @@ out the way TorchRL's multi-agent envs (VMAS, PettingZoo) are, with one agent gr
 - ``"done"``, ``"terminated"``, ``"truncated"`` (B, 1): one episode end for the whole team;
 - ``("fingers", "info")``: ``normal_force``, ``tangential_force`` (B, N) of each finger, and
   ``"info"``: ``pos_err`` (m), ``theta_err`` (rad), ``max_normal`` (N), ``friction_power`` (W) (B,),
-  the metrics of ``coop_env.layout.INFO_KEYS`` after every step (zeros after a reset).
+  the metrics of ``coop_env.layout.INFO_KEYS`` after every step (zeros after a reset);
+- ``("episode", <metric>)`` (B,): the evaluation metrics of the episode so far
+  (:data:`coop_env.metrics.METRICS`: ``rms_pos_err``, ``rms_theta_err``, ``mean_max_normal``,
+  ``peak_normal``, ``final_pos_err``, ``final_theta_err``, ``success``, ``return``), its
+  ``length`` (steps) and ``terminated`` (0 or 1), so at an episode's last step (``done``) they are
+  that episode's metrics, defined as in ``coop-push evaluate`` (zeros after a reset).
+
+Configuration: the keywords of :func:`coop_env.make_config` (``CoopPushTorchRLEnv(num_envs=8,
+task="figure8", preset="paper")``, as TorchRL's own ``VmasEnv`` and ``GymEnv`` take their
+environment's keywords), or ``config=`` an :class:`coop_env.EnvConfig` made by ``make_config``; a
+``dict`` for ``config`` raises ``TypeError`` (unpack it: ``CoopPushTorchRLEnv(8, **d)``).
 
 Partial resets follow TorchRL's ``"_reset"`` mask (collectors reset only the finished environments);
 ``set_seed(s)`` reseeds every environment's generator, as ``CoopPushCore.reset(seed=s)``.
@@ -36,6 +46,7 @@ from torchrl.envs import EnvBase
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
 from .layout import agent_names
+from .metrics import METRICS, EpisodeMetrics
 from .views import action_box
 
 #: the agent group's name (one group: every finger runs the same kind of policy)
@@ -45,7 +56,12 @@ FINGER_INFO = {"normal_force": "normal_forces", "tangential_force": "tangential_
 #: env-level info entries (B,), the evaluation metrics
 ENV_INFO = ("pos_err", "theta_err", "max_normal", "friction_power")
 
-__all__ = ["CoopPushTorchRLEnv", "GROUP", "FINGER_INFO", "ENV_INFO"]
+#: the per-episode metrics entry ``("episode", k)``, ``k`` in :data:`EPISODE_KEYS`
+EPISODE = "episode"
+#: the metrics of :data:`coop_env.metrics.METRICS`, the episode's length (steps) and terminated (0/1)
+EPISODE_KEYS = (*METRICS, "length", "terminated")
+
+__all__ = ["CoopPushTorchRLEnv", "GROUP", "FINGER_INFO", "ENV_INFO", "EPISODE", "EPISODE_KEYS"]
 
 
 class CoopPushTorchRLEnv(EnvBase):
@@ -53,7 +69,8 @@ class CoopPushTorchRLEnv(EnvBase):
 
     Keywords: ``num_envs`` (>= 1), ``device`` (the tensors' device; simulation is on the CPU),
     ``seed`` (optional, as :meth:`set_seed`), ``config=EnvConfig`` or the configuration keywords
-    of :func:`coop_env.make_config` (bad ones raise its ``ValueError``)."""
+    of :func:`coop_env.make_config` (bad ones raise its ``ValueError``; a ``config`` that is not an
+    ``EnvConfig`` raises ``TypeError``)."""
 
     batch_locked = True
 
@@ -61,15 +78,20 @@ class CoopPushTorchRLEnv(EnvBase):
                  config: EnvConfig | None = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        cfg = config if config is not None else make_config(**kwargs)
+        if config is not None and not isinstance(config, EnvConfig):
+            hint = " (unpack a dict: CoopPushTorchRLEnv(num_envs, **config))" if isinstance(config, dict) else ""
+            raise TypeError(f"config must be an EnvConfig from coop_env.make_config(...) or None, with the "
+                            f"configuration keywords given directly; got {type(config).__name__}{hint}")
         if config is not None and kwargs:
             raise ValueError(f"give config=EnvConfig or keywords, not both (got {sorted(kwargs)})")
+        cfg = config if config is not None else make_config(**kwargs)
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
         self.core = CoopPushCore(num_envs=int(num_envs), config=cfg)
         self.cfg = self.core.cfg
         self.n_fingers = n = self.core.n_fingers
         self.agent_names = agent_names(n)
         self.group_map = {GROUP: list(self.agent_names)}
+        self.episode_metrics = EpisodeMetrics(int(num_envs))
         self._make_specs()
         if seed is not None:
             self.set_seed(seed)
@@ -88,7 +110,9 @@ class CoopPushTorchRLEnv(EnvBase):
             {GROUP: finger,
              "state": Unbounded((B, self.core.state().shape[1]), dtype=f32, device=dev),
              "info": Composite({k: Unbounded((B,), dtype=f32, device=dev) for k in ENV_INFO},
-                               shape=(B,), device=dev)},
+                               shape=(B,), device=dev),
+             EPISODE: Composite({k: Unbounded((B,), dtype=f32, device=dev) for k in EPISODE_KEYS},
+                                shape=(B,), device=dev)},
             shape=(B,), device=dev)
         low = torch.as_tensor(box.low, dtype=f32, device=dev).expand(B, N, 2)
         high = torch.as_tensor(box.high, dtype=f32, device=dev).expand(B, N, 2)
@@ -116,11 +140,14 @@ class CoopPushTorchRLEnv(EnvBase):
         if reward is not None:
             group["reward"] = self._tensor(reward)[:, None, None].expand(B, N, 1).clone()
         term, trunc = self._tensor(terminated, torch.bool)[:, None], self._tensor(truncated, torch.bool)[:, None]
+        ep = self.episode_metrics.values()
+        episode = {k: self._tensor(np.nan_to_num(ep[k]) if info else zeros) for k in EPISODE_KEYS}
         return TensorDict(
             {GROUP: TensorDict(group, batch_size=(B, N), device=self.device),
              "state": self._tensor(self.core.state()),
              "info": TensorDict({k: self._tensor(info[k] if info else zeros) for k in ENV_INFO},
                                 batch_size=(B,), device=self.device),
+             EPISODE: TensorDict(episode, batch_size=(B,), device=self.device),
              "done": term | trunc, "terminated": term, "truncated": trunc},
             batch_size=(B,), device=self.device)
 
@@ -130,12 +157,14 @@ class CoopPushTorchRLEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict.keys():
             ids = np.flatnonzero(tensordict.get("_reset").reshape(-1).cpu().numpy())
         obs = self.core.reset(env_ids=ids)
+        self.episode_metrics.reset(ids)
         done = self.core.done.copy()
         return self._out(obs, None, None, done, np.zeros_like(done))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         a = tensordict.get((GROUP, "action")).detach().cpu().numpy()
         obs, reward, terminated, truncated, info = self.core.step(a.astype(np.float64))
+        self.episode_metrics.update(info, reward, terminated)
         return self._out(obs, info, reward, terminated, truncated)
 
     def _set_seed(self, seed: int | None) -> None:

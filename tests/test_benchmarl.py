@@ -26,8 +26,11 @@ TINY = dict(max_n_iters=2, max_n_frames=None, on_policy_collected_frames_per_bat
             evaluation_interval=200, evaluation_episodes=2, loggers=["csv"], render=False,
             create_json=False, checkpoint_at_end=False)
 LOGGED = ("collection_info_pos_err", "collection_info_max_normal", "collection_info_max_normal_max",
-          "collection_fingers_info_normal_force")
-EVAL_LOGGED = ("eval_info_rms_pos_err", "eval_info_peak_normal", "eval_info_mean_max_normal")
+          "collection_fingers_info_normal_force", "collection_info_rms_pos_err", "collection_info_success",
+          "collection_info_mean_max_normal", "collection_info_terminated")
+#: named as coop-push evaluate's metrics, whatever the entry point
+EVAL_LOGGED = ("eval_info_rms_pos_err", "eval_info_rms_theta_err", "eval_info_peak_normal",
+               "eval_info_mean_max_normal", "eval_info_final_pos_err", "eval_info_success", "eval_info_return")
 
 
 def _scalars(folder: Path) -> dict[str, list[float]]:
@@ -68,9 +71,13 @@ def test_python_experiment_logs_finite_metrics(algorithm, tmp_path):
     exp = bt.make_experiment(algorithm, "line", task_config={"max_cycles": 50}, save_folder=str(tmp_path), **TINY)
     assert exp.group_map == {"fingers": ["finger_0", "finger_1", "finger_2"]}
     assert exp.state_spec is not None and exp.state_spec["state"].shape == (22,)  # 16 + 2N
+    assert sum(isinstance(c, bt.CoopPushMetrics) for c in exp.callbacks) == 1
     exp.run()
     assert exp.n_iters_performed == 2 and exp.total_frames == 400
-    _check_logged(Path(exp.folder_name), LOGGED + EVAL_LOGGED, iters=2)
+    sc = _check_logged(Path(exp.folder_name), LOGGED + EVAL_LOGGED, iters=2)
+    assert all(0 < v < 0.5 for v in sc["eval_info_rms_pos_err"])
+    # the episodes' lengths are those BenchMARL cuts its evaluation rollouts to
+    assert sc["eval_info_length"] == pytest.approx(sc["eval_reward_episode_len_mean"])
 
 
 def _hydra_value(v) -> str:
@@ -88,7 +95,7 @@ def test_benchmarl_command_line(tmp_path):
                            f"experiment.save_folder={tmp_path}"], capture_output=True, text=True,
                           timeout=300, cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    _check_logged(tmp_path, LOGGED, iters=1)
+    _check_logged(tmp_path, LOGGED + EVAL_LOGGED, iters=1)
 
 
 def test_hydra_task_config_checked():
@@ -109,3 +116,33 @@ def test_hydra_task_config_checked():
             load_task_config_from_hydra(bad.task, "coop_push/line")
         with pytest.raises(ConfigCompositionException, match="tsak"):
             compose("config", overrides=["algorithm=mappo", "task=coop_push/line", "task.tsak=1"])
+
+
+def test_tasks_are_generated_from_the_task_registry():
+    """A task registered before the import, or before ``register()`` is called again, is a BenchMARL
+    task: enum member, registries, Hydra config (``task=coop_push/<task>``) and an env that steps."""
+    code = f"""
+import sys; sys.path.insert(0, {str(ROOT)!r})
+import coop_env.trajectories as tr
+tr.register_task(tr.Task("spiral", tr.TASK_REGISTRY["circle"].sample, "circle under another name"))
+from benchmarl.environments import task_config_registry
+from coop_env import benchmarl_task as bt
+assert bt.CoopPushTask.SPIRAL is task_config_registry["coop_push/spiral"]
+task = bt.CoopPushTask.SPIRAL.get_from_yaml()
+assert task.task == "spiral" and task.config["max_cycles"] == 500
+env = task.get_env_fun(2, True, 0, "cpu")()
+assert env.cfg.task == "spiral" and env.rollout(3)["next", "episode", "length"][:, -1].tolist() == [3.0, 3.0]
+tr.register_task(tr.Task("Wave", tr.TASK_REGISTRY["line"].sample, "line under another name"))
+assert "coop_push/wave" not in task_config_registry
+bt.register()
+assert task_config_registry["coop_push/wave"] is bt.CoopPushTask.WAVE
+assert bt.CoopPushTask.WAVE.get_task({{}}).task == "Wave"
+from benchmarl.hydra_config import load_task_config_from_hydra
+from hydra import compose, initialize_config_module
+with initialize_config_module(config_module="benchmarl.conf", version_base=None):
+    cfg = compose("config", overrides=["algorithm=ippo", "task=coop_push/wave", "task.max_cycles=9"])
+    assert load_task_config_from_hydra(cfg.task, "coop_push/wave").config["max_cycles"] == 9
+print("ok")
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]

@@ -151,3 +151,51 @@ def test_batched_torchrl_env_specs_seed_and_partial_reset():
         CoopPushTorchRLEnv(num_envs=2, f_max=-1.0)
     with pytest.raises(ValueError, match="num_envs"):
         CoopPushTorchRLEnv(num_envs=0)
+
+
+def test_batched_torchrl_env_refuses_a_config_that_is_not_an_env_config():
+    pytest.importorskip("torchrl")
+    from coop_env.torchrl_env import CoopPushTorchRLEnv
+
+    with pytest.raises(TypeError, match=r"config must be an EnvConfig.*got dict.*\*\*config"):
+        CoopPushTorchRLEnv(num_envs=2, config={"task": "line"})
+    with pytest.raises(TypeError, match="got str"):
+        CoopPushTorchRLEnv(num_envs=2, config="line")
+    env = CoopPushTorchRLEnv(num_envs=2, config=coop_env.make_config(task="line", max_cycles=7))
+    assert env.cfg.max_cycles == 7 and env.cfg.task == "line"
+
+
+def test_batched_torchrl_env_episode_metrics_are_the_evaluation_metrics():
+    """``("episode", m)`` at an episode's end: the RMS errors, force mean/peak, final errors,
+    success and return of the episode's steps (coop_env.metrics), zeros again after a reset."""
+    pytest.importorskip("torchrl")
+    import torch
+
+    from coop_env.metrics import SUCCESS_POS, SUCCESS_THETA
+    from coop_env.torchrl_env import CoopPushTorchRLEnv
+
+    env = CoopPushTorchRLEnv(num_envs=3, task="line", preset="paper", max_cycles=12, seed=4)
+    td = env.reset()
+    a = torch.as_tensor(np.random.default_rng(1).uniform(-1, 0, (12, 3, 3, 2)), dtype=torch.float32)
+    steps = []
+    for t in range(12):
+        td = env.step(td.set(("fingers", "action"), a[t]))
+        steps.append(td["next"])
+        td = td["next"]
+    info = {k: torch.stack([s["info", k] for s in steps]).double().numpy() for k in ("pos_err", "theta_err",
+                                                                                    "max_normal")}
+    rew = torch.stack([s["fingers", "reward"][:, 0, 0] for s in steps]).double().numpy()
+    end = steps[-1]
+    assert end["done"].all() and not end["terminated"].any()
+    ep = {k: end["episode", k].double().numpy() for k in end["episode"].keys()}
+    np.testing.assert_allclose(ep["rms_pos_err"], np.sqrt((info["pos_err"] ** 2).mean(0)), rtol=1e-5)
+    np.testing.assert_allclose(ep["rms_theta_err"], np.sqrt((info["theta_err"] ** 2).mean(0)), rtol=1e-5)
+    np.testing.assert_allclose(ep["mean_max_normal"], info["max_normal"].mean(0), rtol=1e-5)
+    np.testing.assert_allclose(ep["peak_normal"], info["max_normal"].max(0), rtol=1e-5)
+    np.testing.assert_allclose(ep["final_pos_err"], info["pos_err"][-1], rtol=1e-5)
+    np.testing.assert_allclose(ep["return"], rew.sum(0), rtol=1e-4)
+    np.testing.assert_array_equal(ep["length"], 12)
+    success = (info["pos_err"][-1] < SUCCESS_POS) & (np.abs(info["theta_err"][-1]) < SUCCESS_THETA)
+    np.testing.assert_array_equal(ep["success"], success.astype(float))
+    after = env.reset(td.set("_reset", torch.tensor([[True], [True], [True]])))
+    assert all((after["episode", k] == 0).all() for k in after["episode"].keys())

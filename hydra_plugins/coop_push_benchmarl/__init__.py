@@ -3,7 +3,8 @@
 
 Hydra imports every module under the ``hydra_plugins`` namespace when it looks for plugins. This one
 does nothing unless the running Hydra app is BenchMARL's (``benchmarl`` imported): then it registers
-the tasks in BenchMARL's registries and appends ``coop_env/benchmarl_conf`` to the config search path.
+the tasks (BenchMARL's registries, and their configs in Hydra's ``ConfigStore``) and appends
+``coop_env/benchmarl_conf`` (the shipped recipes) to the config search path.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from hydra.plugins.search_path_plugin import SearchPathPlugin
 
 
 class CoopPushBenchMARLSearchPath(SearchPathPlugin):
-    """Appends ``coop_env/benchmarl_conf`` (``task/coop_push/<task>.yaml``) for BenchMARL's apps."""
+    """Registers the coop-push tasks and appends ``coop_env/benchmarl_conf`` for BenchMARL's apps."""
 
     def manipulate_search_path(self, search_path: ConfigSearchPath) -> None:
         if "benchmarl" not in sys.modules:
