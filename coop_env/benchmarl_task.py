@@ -79,7 +79,7 @@ TASK_CONFIG_KEYS = tuple(k for k in DEFAULTS if k not in ("task", "render_mode")
 LOGGED_METRICS = EPISODE_KEYS
 
 __all__ = ["ENV_NAME", "CONF_DIR", "TASK_CONFIG_KEYS", "LOGGED_METRICS", "TaskConfig", "CoopPushClass",
-           "CoopPushTask", "CoopPushMetrics", "task_enum", "register", "make_experiment"]
+           "CoopPushTask", "CoopPushMetrics", "BenchMARLPolicy", "task_enum", "register", "make_experiment"]
 
 #: the task config schema (BenchMARL's optional ``TaskConfig`` dataclass): every keyword, its default
 TaskConfig = dataclasses.make_dataclass(
@@ -236,6 +236,45 @@ class CoopPushMetrics(Callback):
         if rollouts:
             self.experiment.logger.log({f"eval/info/{k}": float(torch.tensor(v).mean()) for k, v in values.items()},
                                        step=self.experiment.n_iters_performed)
+
+
+class BenchMARLPolicy:
+    """A BenchMARL experiment's policy as a batched deterministic policy with the interface of
+    ``baselines.policy``: ``act_batch(obs (B, N, 18 + N), state (B, 16 + 2N)) -> (B, N, 2)`` (the
+    distribution's deterministic action: the Gaussian mean, or ``tanh`` of the location for
+    BenchMARL's tanh-normal; the env clips to the action box) and ``reset(env_ids)``. Build it from
+    an ``Experiment`` or with :meth:`from_checkpoint`."""
+
+    def __init__(self, experiment: Any):
+        self.experiment = experiment
+        self.policy = experiment.policy
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint_file: str | Path) -> BenchMARLPolicy:
+        """The policy of a BenchMARL checkpoint (``<experiment folder>/checkpoints/checkpoint_<frames>.pt``),
+        through BenchMARL's ``Experiment.reload_from_file``: it unpickles the experiment's
+        ``config.pkl``, so load only trusted checkpoints."""
+        from benchmarl.experiment import Experiment
+
+        path = Path(checkpoint_file)
+        if not path.is_file():
+            raise ValueError(f"checkpoint_file must be a BenchMARL checkpoint file, got {str(path)!r}")
+        return cls(Experiment.reload_from_file(str(path.resolve())))
+
+    def reset(self, env_ids: Any = None) -> None:
+        pass
+
+    def act_batch(self, obs: Any, state: Any) -> Any:
+        import numpy as np
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        obs = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+        td = TensorDict({GROUP: TensorDict({"observation": obs}, batch_size=obs.shape[:2]),
+                         "state": torch.as_tensor(np.asarray(state), dtype=torch.float32)},
+                        batch_size=obs.shape[:1])
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.policy(td).get((GROUP, "action")).numpy().astype(np.float64)
 
 
 def _schema_modules(enum: type[Enum]) -> None:

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("benchmarl")
@@ -68,7 +69,8 @@ def test_tasks_registered_and_bad_configs_refused():
 
 @pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
 def test_python_experiment_logs_finite_metrics(algorithm, tmp_path):
-    exp = bt.make_experiment(algorithm, "line", task_config={"max_cycles": 50}, save_folder=str(tmp_path), **TINY)
+    exp = bt.make_experiment(algorithm, "line", task_config={"max_cycles": 50}, save_folder=str(tmp_path),
+                             **{**TINY, "checkpoint_at_end": algorithm == "mappo"})
     assert exp.group_map == {"fingers": ["finger_0", "finger_1", "finger_2"]}
     assert exp.state_spec is not None and exp.state_spec["state"].shape == (22,)  # 16 + 2N
     assert sum(isinstance(c, bt.CoopPushMetrics) for c in exp.callbacks) == 1
@@ -78,6 +80,21 @@ def test_python_experiment_logs_finite_metrics(algorithm, tmp_path):
     assert all(0 < v < 0.5 for v in sc["eval_info_rms_pos_err"])
     # the episodes' lengths are those BenchMARL cuts its evaluation rollouts to
     assert sc["eval_info_length"] == pytest.approx(sc["eval_reward_episode_len_mean"])
+    # the trained policy as a batched deterministic policy, live and (MAPPO) from its checkpoint
+    from coop_env import CoopPushCore
+
+    core = CoopPushCore(5, task="line", max_cycles=50)
+    obs = core.reset(seed=3)
+    policy = bt.BenchMARLPolicy(exp)
+    act = policy.act_batch(obs, core.state())
+    assert act.shape == (5, 3, 2) and np.isfinite(act).all()
+    np.testing.assert_array_equal(act, policy.act_batch(obs, core.state()))
+    if algorithm == "mappo":
+        (ckpt,) = Path(exp.folder_name).glob("checkpoints/checkpoint_400.pt")
+        np.testing.assert_allclose(bt.BenchMARLPolicy.from_checkpoint(ckpt).act_batch(obs, core.state()), act,
+                                   rtol=1e-6)
+    with pytest.raises(ValueError, match="checkpoint_file"):
+        bt.BenchMARLPolicy.from_checkpoint(tmp_path / "missing.pt")
 
 
 def _hydra_value(v) -> str:
