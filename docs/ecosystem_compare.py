@@ -27,8 +27,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 SHOW = (("rms_pos_err", "RMS position error (cm)", 100.0), ("rms_theta_err", "RMS orientation error (rad)", 1.0),
         ("mean_max_normal", "mean max normal force (N)", 1.0), ("peak_normal", "peak normal force (N)", 1.0),
         ("return", "return", 1.0))
@@ -39,27 +37,6 @@ SHOW = (("rms_pos_err", "RMS position error (cm)", 100.0), ("rms_theta_err", "RM
 #: 45 epochs of minibatches of 400, lr 5e-5, i.e. 34 times the gradient steps per environment step)
 MATCHED = dict(on_policy_collected_frames_per_batch=8192, on_policy_n_envs_per_worker=256,
                on_policy_n_minibatch_iters=5, on_policy_minibatch_size=2048, lr=3e-4)
-
-
-class BenchMARLPolicy:
-    """``act_batch(obs, state)`` of a BenchMARL experiment's policy, deterministic (the mode)."""
-
-    def __init__(self, experiment: Any):
-        self.policy = experiment.policy
-
-    def reset(self, env_ids: Any = None) -> None:
-        pass
-
-    def act_batch(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        import torch
-        from tensordict import TensorDict
-        from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-        B = obs.shape[0]
-        td = TensorDict({"fingers": TensorDict({"observation": torch.as_tensor(obs)}, batch_size=obs.shape[:2]),
-                         "state": torch.as_tensor(state)}, batch_size=[B])
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            return self.policy(td).get(("fingers", "action")).numpy().astype(np.float64)
 
 
 def _evaluate(policy: Any, task: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -93,7 +70,7 @@ def run_sb3(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 def run_benchmarl(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     import torch
 
-    from coop_env.benchmarl_task import make_experiment
+    from coop_env.benchmarl_task import BenchMARLPolicy, make_experiment
 
     torch.set_num_threads(args.torch_threads)
     folder = out / "benchmarl-mappo"

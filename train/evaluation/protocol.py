@@ -14,8 +14,9 @@ Metrics per episode (docs/design.md, "Metrics"): ``rms_pos_err`` (m) and ``rms_t
 all control steps of the episode; ``mean_max_normal`` and ``peak_normal`` (N), the mean and the
 peak over steps of ``max_i F_in`` (the paper's objective, eq. 2); ``final_pos_err``,
 ``final_theta_err`` (m, rad; at the last step); ``success`` (final errors below 1 cm and
-0.05 rad); ``return`` (sum of rewards); plus ``length`` and ``terminated``. Aggregates over
-episodes and runs: :mod:`train.evaluation.statistics`.
+0.05 rad); ``return`` (sum of rewards); plus ``length`` and ``terminated``, accumulated by
+:class:`coop_env.metrics.EpisodeMetrics` (the one definition, shared with the TorchRL env and the
+BenchMARL logs). Aggregates over episodes and runs: :mod:`train.evaluation.statistics`.
 """
 
 from __future__ import annotations
@@ -26,15 +27,10 @@ import numpy as np
 
 from baselines.policy import POLICY_NAMES, make_policy
 from coop_env import CoopPushCore, EnvConfig
+from coop_env.metrics import HIGHER_IS_BETTER, METRICS, SUCCESS_POS, SUCCESS_THETA, EpisodeMetrics
 
 __all__ = ["METRICS", "HIGHER_IS_BETTER", "SUCCESS_POS", "SUCCESS_THETA", "make_eval_policy",
            "evaluate_policy_on_seeds"]
-
-METRICS = ("rms_pos_err", "rms_theta_err", "mean_max_normal", "peak_normal", "final_pos_err",
-           "final_theta_err", "success", "return")
-#: True where a higher value is better (used by reports)
-HIGHER_IS_BETTER = {m: m in ("success", "return") for m in METRICS}
-SUCCESS_POS, SUCCESS_THETA = 0.01, 0.05
 
 
 def make_eval_policy(spec: Any, cfg: EnvConfig, num_envs: int, core: CoopPushCore) -> Any:
@@ -78,11 +74,7 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
     pol = make_eval_policy(policy, cfg, B, core)
     pol.reset(None)
     active = np.ones(B, dtype=bool)
-    length = np.zeros(B, dtype=np.int64)
-    sq_pos, sq_th = np.zeros(B), np.zeros(B)
-    sum_fn, peak_fn, ret = np.zeros(B), np.zeros(B), np.zeros(B)
-    final_p, final_th = np.full(B, np.nan), np.full(B, np.nan)
-    term = np.zeros(B, dtype=bool)
+    metrics = EpisodeMetrics(B)
     tr: dict[str, np.ndarray] = {}
     if traces:
         tr = {k: np.full((T, B), np.nan) for k in ("time", "pos_err", "theta_err", "max_normal",
@@ -92,42 +84,20 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
         a = np.asarray(pol.act_batch(obs, core.state()), dtype=float)
         a = np.where(active[:, None, None] & np.isfinite(a), a, 0.0)
         obs, r, te, tru, info = core.step(a)
-        ep, eth, fmax = info["pos_err"], np.abs(info["theta_err"]), info["max_normal"]
+        metrics.update(info, r, te, active)
         act = active
-        length += act
-        sq_pos += np.where(act, ep**2, 0.0)
-        sq_th += np.where(act, eth**2, 0.0)
-        sum_fn += np.where(act, fmax, 0.0)
-        peak_fn = np.where(act, np.maximum(peak_fn, fmax), peak_fn)
-        ret += np.where(act, r, 0.0)
-        final_p = np.where(act, ep, final_p)
-        final_th = np.where(act, eth, final_th)
-        term |= act & te
         if traces:
-            for k, v in (("time", info["time"]), ("pos_err", ep), ("theta_err", eth),
-                         ("max_normal", fmax), ("reward", r)):
+            for k, v in (("time", info["time"]), ("pos_err", info["pos_err"]),
+                         ("theta_err", np.abs(info["theta_err"])), ("max_normal", info["max_normal"]),
+                         ("reward", r)):
                 tr[k][t] = np.where(act, v, np.nan)
             tr["normal_forces"][t] = np.where(act[:, None], info["normal_forces"], np.nan)
         active = active & ~(te | tru)
         if not active.any():
             break
-    n = np.maximum(length, 1)
-    episodes = []
-    for i in range(B):
-        episodes.append({
-            "seed": seeds[i],
-            "rms_pos_err": float(np.sqrt(sq_pos[i] / n[i])),
-            "rms_theta_err": float(np.sqrt(sq_th[i] / n[i])),
-            "mean_max_normal": float(sum_fn[i] / n[i]),
-            "peak_normal": float(peak_fn[i]),
-            "final_pos_err": float(final_p[i]),
-            "final_theta_err": float(final_th[i]),
-            "success": float(final_p[i] < SUCCESS_POS and final_th[i] < SUCCESS_THETA
-                             and not term[i]),
-            "return": float(ret[i]),
-            "length": int(length[i]),
-            "terminated": bool(term[i]),
-        })
+    v = metrics.values()
+    episodes = [{"seed": seeds[i], **{m: float(v[m][i]) for m in METRICS}, "length": int(v["length"][i]),
+                 "terminated": bool(v["terminated"][i])} for i in range(B)]
     if traces:
-        tr = {k: v[: int(length.max())] for k, v in tr.items()}
+        tr = {k: x[: int(v["length"].max())] for k, x in tr.items()}
     return {"episodes": episodes, "traces": tr}
