@@ -14,11 +14,12 @@ pytest.importorskip("ray.rllib")
 from conftest import TINY_RLLIB, cli, popen, stop  # noqa: E402
 
 from coop_env import make_config  # noqa: E402
+from coop_env.rllib_env import env_seed  # noqa: E402
 from train.cli import main  # noqa: E402
 from train.config.seeds import evaluation_seeds  # noqa: E402
 from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds  # noqa: E402
 from train.learners.frameworks import policy_source  # noqa: E402
-from train.learners.rllib.algorithm import _make_env, env_seed  # noqa: E402
+from train.learners.rllib.algorithm import _make_env  # noqa: E402
 from train.runs.checkpoint import latest  # noqa: E402
 
 ENV = make_config(max_cycles=50).to_dict()
@@ -109,6 +110,28 @@ def test_rllib_kill_sigterm_resume_and_evaluate(tmp_path, capsys):
     again = evaluate_policy_on_seeds(policy_source(run), make_config(**meta["env_config"]), [5, 6],
                                      traces=False)["episodes"]
     assert eps == again  # deterministic actions
+
+
+def test_rllib_checkpoints_by_wall_clock_and_resumes(tmp_path):
+    """With a step interval it never reaches, a killed run still has the checkpoint written after
+    ``--checkpoint-every-s`` seconds, and ``--resume`` continues from it (batched env runner)."""
+    run = tmp_path / "timed"
+    p = popen(["rllib", "--mode", "shared", "--out", run, "--timesteps", "1000000", "--checkpoint-freq",
+               "1000000", "--checkpoint-every-s", "2", "--num-env-runners", "0", "--env-runner", "batched",
+               "--num-envs-per-env-runner", "4", *TINY_RLLIB])
+    try:
+        assert _wait_for(lambda: _meta(run) is not None, p, 150), stop(p)[1][-3000:]
+        first = _meta(run)
+        assert _wait_for(lambda: _meta(run)["checkpoint"] != first["checkpoint"], p, 60), stop(p)[1][-3000:]
+    finally:
+        stop(p)
+    meta = _meta(run)
+    assert 0 < meta["timesteps_done"] < 1_000_000 and not meta["interrupted"]
+    assert meta["training"]["env_runner"] == "batched" and meta["training"]["checkpoint_every_s"] == 2
+    done = meta["timesteps_done"]
+    rc, _, err = cli(["rllib", "--resume", run, "--timesteps", str(done + 400), "--quiet"], timeout=240)
+    assert rc == 0, err[-3000:]
+    assert done + 400 <= _meta(run)["timesteps_done"] < done + 400 + 400
 
 
 def test_rllib_bad_input_fails_fast(tmp_path):

@@ -306,6 +306,8 @@ class RLlibConfig(PPOSettings):
     recipe's: one train batch is the legacy rollout of 16 x 256 environment steps)."""
 
     MODES: ClassVar[tuple[str, ...]] = ("shared", "independent")
+    #: who steps the environments of an env runner (the first is the default)
+    ENV_RUNNERS: ClassVar[tuple[str, ...]] = ("batched", "rllib")
     framework: ClassVar[str] = "rllib"
     _DROPPED: ClassVar[tuple[str, ...]] = ("algorithm",)
     _RENAMED: ClassVar[dict[str, str]] = {"num_epochs": "n_epochs"}
@@ -318,17 +320,34 @@ class RLlibConfig(PPOSettings):
     checkpoint_freq: int = LEGACY["checkpoint_freq"]
     num_env_runners: int = 1
     """remote env runners (one CPU each; 0: sample in the driver)"""
-    num_envs_per_env_runner: int = 1
+    env_runner: str = "batched"
+    """batched: each env runner steps its environments as one batched core, one forward pass per
+    module for all of them (coop_env.rllib_env.CoopPushEnvRunner); rllib: RLlib's
+    MultiAgentEnvRunner, one PettingZoo env per environment"""
+    num_envs_per_env_runner: int = 64
     """environments per env runner"""
     train_batch_size: int = LEGACY["n_envs"] * LEGACY["n_steps"]
     """environment steps per PPO iteration"""
     minibatch_size: int = LEGACY["n_envs"] * LEGACY["n_steps"] // LEGACY["n_minibatches"]
     """samples per minibatch"""
 
+    checkpoint_every_s: float = 300.0
+    """also write the checkpoint when this many seconds of wall clock passed since the last one
+    (0: by environment steps only), so that a run Ray loses keeps its progress"""
+
     def validate(self) -> None:
         super().validate()
+        _check_choice("env_runner", self.env_runner, self.ENV_RUNNERS)
         _check_ints(self, ("num_envs_per_env_runner", "train_batch_size", "minibatch_size"), 1)
         _check_ints(self, ("num_env_runners",), 0)
+        v = self.checkpoint_every_s
+        if not _is_real(v) or not 0 <= v < math.inf:
+            raise ValueError(f"checkpoint_every_s must be a number >= 0 (0: never by time), got {v!r}")
+
+    @classmethod
+    def _old_run_defaults(cls) -> dict[str, Any]:
+        # runs written before these keys existed: RLlib's own env runner, one env each
+        return {"env_runner": "rllib", "num_envs_per_env_runner": 1}
 
 
 def stored_framework(training: dict[str, Any]) -> str:

@@ -9,35 +9,30 @@ gradient clip 0.5, no entropy bonus, separate actor and critic MLPs of two tanh 
 train batch is 4096 environment steps per iteration (the legacy rollout of 16 envs x 256 steps), in
 minibatches of 512. No observation filter: the observations are already scaled (``coop_env.parallel``).
 
+Env runners (``env_runner``): ``batched`` (the default) installs
+:class:`coop_env.rllib_env.CoopPushEnvRunner`, which steps all environments of a runner as one
+batched core and builds RLlib's episodes from arrays; ``rllib`` keeps RLlib's ``MultiAgentEnvRunner``
+with one ``ParallelPettingZooEnv`` per environment.
+
 Seeding: RLlib seeds an env runner's envs with ``seed + worker_index`` plus the vector index, so the
-streams of neighbouring runners overlap. Here every env instance seeds itself on its first reset from
-``SeedSequence([seed, worker_index, vector_index])`` (:func:`env_seed`) and ignores the seed RLlib
-passes; RLlib's own ``seed`` (numpy/torch on each runner) is set to the same seed. Runs with the
-same seed and number of env runners sample the same episodes.
+streams of neighbouring runners overlap. Here every env seeds itself on its first reset from
+``SeedSequence([seed, worker_index, vector_index])`` (:func:`coop_env.rllib_env.env_seed`, with both
+env runners) and ignores the seed RLlib passes; RLlib's own ``seed`` (numpy/torch on each runner) is
+set to the same seed. Runs with the same seed and number of env runners sample the same episodes.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 import coop_env
 from coop_env import EnvConfig, make_config
 from coop_env.layout import agent_names
 from train.config.settings import RLlibConfig
 
-__all__ = ["ENV_NAME", "env_seed", "module_ids", "ppo_config"]
+__all__ = ["ENV_NAME", "module_ids", "ppo_config"]
 
 ENV_NAME = "coop_push_parallel"
-
-
-def env_seed(seed: int, worker_index: int, vector_index: int) -> int:
-    """Seed of the env ``vector_index`` of env runner ``worker_index`` (0: the local runner) of a
-    run seeded ``seed``: distinct streams per runner and env, below the validation and test seed
-    ranges (< 2**32 < 1e10)."""
-    ss = np.random.SeedSequence([int(seed), int(worker_index), int(vector_index)])
-    return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
 _INSTANCES: dict[int, int] = {}
@@ -47,6 +42,8 @@ def _make_env(ctx: Any):
     """RLlib env creator: ``ParallelPettingZooEnv`` around ``coop_env.parallel_env`` that seeds
     itself (module docstring)."""
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv  # ray: optional (.[ray])
+
+    from coop_env.rllib_env import env_seed  # imports ray
 
     worker = int(getattr(ctx, "worker_index", 0) or 0)
     n = _INSTANCES.get(worker, 0)
@@ -95,6 +92,11 @@ def ppo_config(env_cfg: EnvConfig, tc: RLlibConfig):
     from ray.tune.registry import register_env
 
     register_env(ENV_NAME, _make_env)
+    runner: dict[str, Any] = {}
+    if tc.env_runner == "batched":
+        from coop_env.rllib_env import CoopPushEnvRunner  # ray: optional (.[ray])
+
+        runner = {"env_runner_cls": CoopPushEnvRunner}
     mids = module_ids(tc.mode, env_cfg.n_fingers)
     mapping = _map_shared if tc.mode == "shared" else _map_independent
     model = DefaultModelConfig(fcnet_hiddens=list(tc.net_arch), fcnet_activation=tc.activation,
@@ -106,7 +108,7 @@ def ppo_config(env_cfg: EnvConfig, tc: RLlibConfig):
                      disable_env_checking=True)
         .env_runners(num_env_runners=int(tc.num_env_runners),
                      num_envs_per_env_runner=int(tc.num_envs_per_env_runner),
-                     num_cpus_per_env_runner=1, rollout_fragment_length="auto",
+                     num_cpus_per_env_runner=1, rollout_fragment_length="auto", **runner,
                      # RLlib drops samples that take longer (60 s by default) on a busy machine
                      sample_timeout_s=3600.0,
                      # RLlib 2.60 converts every finished episode of a sample again at each

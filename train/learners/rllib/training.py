@@ -4,8 +4,11 @@ Budget: ``timesteps`` counts environment steps (RLlib's ``num_env_steps_sampled_
 ``coop-push train`` does. The run directory (:mod:`train.runs.run_dir`): ``config.json`` (the
 settings with ``"framework": "rllib"``) and ``checkpoints/<step>-<id>/rllib/`` (the RLlib
 checkpoint of ``algo.save_to_path``), committed as a whole by :func:`train.runs.checkpoint.commit`;
-``progress.csv`` (one row per iteration). SIGINT/SIGTERM stop after the current iteration and write
-the checkpoint; resuming rebuilds the algorithm from ``config.json`` and restores the checkpoint
+``progress.csv`` (one row per iteration). A checkpoint is written every ``checkpoint_freq``
+environment steps and also, after an iteration, when ``checkpoint_every_s`` seconds of wall clock
+passed since the last one (default 300 s), so that a run that Ray loses (a node's heartbeat missed
+under load) keeps its progress. SIGINT/SIGTERM stop after the current iteration and write the
+checkpoint; resuming rebuilds the algorithm from ``config.json`` and restores the checkpoint
 (``algo.restore_from_path``). RLlib checkpoints are pickles: load only trusted ones.
 """
 
@@ -76,7 +79,7 @@ def train(env_cfg: EnvConfig, tc: RLlibConfig | dict[str, Any], out: str | Path,
         if resume:
             algo.restore_from_path(str((ckpt / RLLIB_DIR).resolve()))
         t0, wall0 = time.time(), float(meta.get("wall_clock_s", 0.0))
-        next_ckpt = done0 + tc.checkpoint_freq
+        next_ckpt, last_ckpt = done0 + tc.checkpoint_freq, time.monotonic()
         if verbose:
             print(f"training {meta['name']}: rllib mode={tc.mode} task={env_cfg.task} "
                   f"preset={env_cfg.preset} seed={tc.seed} runners={tc.num_env_runners} "
@@ -96,9 +99,12 @@ def train(env_cfg: EnvConfig, tc: RLlibConfig | dict[str, Any], out: str | Path,
                 meta["timesteps_done"] = done
                 meta["wall_clock_s"] = wall0 + time.time() - t0
                 _progress_row(out / PROGRESS, res, done, meta, time.time() - it0)
-                if done >= next_ckpt and done < total and not stop.requested:
-                    next_ckpt += tc.checkpoint_freq
+                by_time = 0 < tc.checkpoint_every_s <= time.monotonic() - last_ckpt
+                if (done >= next_ckpt or by_time) and done < total and not stop.requested:
+                    while next_ckpt <= done:
+                        next_ckpt += tc.checkpoint_freq
                     d = save(out, algo, meta)
+                    last_ckpt = time.monotonic()
                     if on_checkpoint is not None:
                         on_checkpoint(d, meta)
             meta["interrupted"] = bool(stop.requested)
