@@ -57,7 +57,7 @@ from ray.rllib.utils.metrics import (
 from .config import EnvConfig, make_config
 from .core import CoopPushCore
 from .layout import agent_names
-from .parallel import action_box, observation_box
+from .views import action_box, observation_box
 
 __all__ = ["CoopPushVectorEnv", "CoopPushEnvRunner", "env_seed"]
 
