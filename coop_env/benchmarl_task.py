@@ -25,9 +25,15 @@ works unchanged. From Python::
 A task registered after this module was imported: call :func:`register` again (the enum is then
 rebuilt; read it as ``benchmarl_task.CoopPushTask``).
 
-Layout: one group ``fingers`` (N agents, parameters shared by default), the global state ``state``
-(B, 16 + 2N) for centralized critics (MAPPO, MASAC, MADDPG), continuous actions only (QMIX/VDN and
-the other discrete-action algorithms are refused by BenchMARL).
+Layout: one group ``fingers`` (N agents, parameters shared by default), continuous actions only
+(QMIX/VDN and the other discrete-action algorithms are refused by BenchMARL). The centralized
+critics (MAPPO, MASAC, MADDPG) read every agent's observation by default; the task config key
+``global_state=True`` gives them the global state ``state`` (B, 16 + 2N) instead (the behaviour
+before the key existed, which a pickled experiment without the key keeps).
+
+The recipe that learns (:mod:`coop_env.benchmarl_algorithms`, registered by :func:`register`):
+``algorithm=coop_mappo`` or ``coop_ippo``, ``experiment=coop_push``, ``model=layers/coop_push_mlp``
+and ``model@critic_model=layers/coop_push_mlp``.
 
 Metrics, whatever the entry point (command line, :func:`make_experiment`, ``Experiment(...)``,
 BenchMARL's ``Benchmark``, a reloaded checkpoint), named as ``coop-push evaluate``'s
@@ -72,20 +78,29 @@ from .trajectories import TASKS
 ENV_NAME = "coop_push"
 #: Hydra config folder added to BenchMARL's search path (the shipped recipes)
 CONF_DIR = Path(__file__).resolve().parent / "benchmarl_conf"
-#: configuration keywords a task config may set (the trajectory is the task's name; no rendering)
-TASK_CONFIG_KEYS = tuple(k for k in DEFAULTS if k not in ("task", "render_mode"))
+#: the task config key that gives the centralized critics (MAPPO, MASAC, MADDPG) the global state
+#: ``state`` (``True``) or, the default, no state, so they read every agent's observation
+#: (BenchMARL's critic without a state spec): the world-frame pose, reference and time of the state
+#: slowed MAPPO's actor (docs/ecosystem.md, "A recipe that learns")
+GLOBAL_STATE = "global_state"
+#: its value in a task config that has none (from a pickled experiment of a version before the key)
+_GLOBAL_STATE_BEFORE = True
+#: configuration keywords a task config may set (the trajectory is the task's name; no rendering),
+#: and :data:`GLOBAL_STATE`
+TASK_CONFIG_KEYS = (*(k for k in DEFAULTS if k not in ("task", "render_mode")), GLOBAL_STATE)
 #: the episode entries logged as ``collection/info/<key>`` and ``eval/info/<key>``: the metrics of
 #: :data:`coop_env.metrics.METRICS`, ``length`` and ``terminated`` (the fraction terminated)
 LOGGED_METRICS = EPISODE_KEYS
 
-__all__ = ["ENV_NAME", "CONF_DIR", "TASK_CONFIG_KEYS", "LOGGED_METRICS", "TaskConfig", "CoopPushClass",
+__all__ = ["ENV_NAME", "CONF_DIR", "GLOBAL_STATE", "TASK_CONFIG_KEYS", "LOGGED_METRICS", "TaskConfig", "CoopPushClass",
            "CoopPushTask", "CoopPushMetrics", "BenchMARLPolicy", "task_enum", "register", "make_experiment"]
 
 #: the task config schema (BenchMARL's optional ``TaskConfig`` dataclass): every keyword, its default
 TaskConfig = dataclasses.make_dataclass(
-    "TaskConfig", [(k, Any, dataclasses.field(default_factory=functools.partial(copy.deepcopy, DEFAULTS[k])))
-                   for k in TASK_CONFIG_KEYS])
-TaskConfig.__doc__ = "coop-push task config: the keywords of coop_env.make_config (task and render_mode excepted)."
+    "TaskConfig", [*((k, Any, dataclasses.field(default_factory=functools.partial(copy.deepcopy, DEFAULTS[k])))
+                     for k in TASK_CONFIG_KEYS if k != GLOBAL_STATE), (GLOBAL_STATE, bool, False)])
+TaskConfig.__doc__ = ("coop-push task config: the keywords of coop_env.make_config (task and render_mode "
+                      "excepted) and global_state (the centralized critics read the global state).")
 TaskConfig.__module__ = __name__
 
 
@@ -104,7 +119,10 @@ def _task_config(name: str, config: dict[str, Any] | None) -> dict[str, Any]:
         if bad in config:
             raise ValueError(f"{bad!r} is not a coop_push task config key (the task is {name!r}, "
                              f"set by task=coop_push/<task>); allowed keys are {list(TASK_CONFIG_KEYS)}")
-    make_config(task=name, **config)
+    config.setdefault(GLOBAL_STATE, False)
+    if not isinstance(config[GLOBAL_STATE], bool):
+        raise TypeError(f"{GLOBAL_STATE} must be a bool, got {config[GLOBAL_STATE]!r}")
+    make_config(task=name, **{k: v for k, v in config.items() if k != GLOBAL_STATE})
     return config
 
 
@@ -117,7 +135,7 @@ class CoopPushClass(TaskClass):
         super().__init__(name, _task_config(self.task, config))
 
     def _env_config(self):
-        return make_config(task=self.task, **self.config)
+        return make_config(task=self.task, **{k: v for k, v in self.config.items() if k != GLOBAL_STATE})
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device: Any) -> Callable[[], EnvBase]:
@@ -155,6 +173,10 @@ class CoopPushClass(TaskClass):
         return spec
 
     def state_spec(self, env: EnvBase) -> Composite | None:
+        """The global state ``state`` if the task config's :data:`GLOBAL_STATE` is true, else ``None``
+        (BenchMARL's centralized critics then read every agent's observation)."""
+        if not self.config.get(GLOBAL_STATE, _GLOBAL_STATE_BEFORE):
+            return None
         return Composite({"state": env.full_observation_spec_unbatched["state"].clone()})
 
     def action_spec(self, env: EnvBase) -> Composite:
@@ -318,9 +340,13 @@ def register() -> None:
     """Add the registered coop-push tasks to BenchMARL's registries (idempotent; again after a task
     was registered): ``benchmarl.environments.tasks``, ``task_config_registry``
     (``"coop_push/<task>"``), the schema registry, Hydra's ``ConfigStore`` (``task/coop_push/<task>``
-    and ``task/coop_push_<task>_config``) when Hydra is installed, and the metrics callback."""
+    and ``task/coop_push_<task>_config``) when Hydra is installed, the metrics callback, and the
+    recipe's algorithms (:func:`coop_env.benchmarl_algorithms.register`)."""
     import benchmarl.environments as envs
 
+    from . import benchmarl_algorithms
+
+    benchmarl_algorithms.register()
     global CoopPushTask
     enum = CoopPushTask = task_enum()
     envs.tasks[:] = [t for t in envs.tasks if not (isinstance(t, type) and issubclass(t, _CoopPushTaskBase))]

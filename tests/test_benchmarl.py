@@ -1,5 +1,6 @@
 """BenchMARL task coop_push/<task> (skipped without benchmarl): MAPPO and IPPO run a few iterations
-from Python and from BenchMARL's command line, the metrics reach the csv logs, bad configs are refused."""
+from Python and from BenchMARL's command line (BenchMARL's algorithms and the shipped recipe,
+coop_mappo/coop_ippo + experiment=coop_push), the metrics reach the csv logs, bad configs are refused."""
 
 from __future__ import annotations
 
@@ -65,14 +66,20 @@ def test_tasks_registered_and_bad_configs_refused():
         bt.CoopPushTask.LINE.get_task({"task": "circle"})
     with pytest.raises(ValueError, match="algorithm"):
         bt.make_experiment("qmx")
+    with pytest.raises(TypeError, match="global_state must be a bool"):
+        bt.CoopPushTask.LINE.get_task({"global_state": "yes"})
 
 
 @pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
 def test_python_experiment_logs_finite_metrics(algorithm, tmp_path):
-    exp = bt.make_experiment(algorithm, "line", task_config={"max_cycles": 50}, save_folder=str(tmp_path),
-                             **{**TINY, "checkpoint_at_end": algorithm == "mappo"})
+    # MAPPO with the global state (the task config key), IPPO with the default (no state)
+    exp = bt.make_experiment(algorithm, "line", task_config={"max_cycles": 50, "global_state": algorithm == "mappo"},
+                             save_folder=str(tmp_path), **{**TINY, "checkpoint_at_end": algorithm == "mappo"})
     assert exp.group_map == {"fingers": ["finger_0", "finger_1", "finger_2"]}
-    assert exp.state_spec is not None and exp.state_spec["state"].shape == (22,)  # 16 + 2N
+    if algorithm == "mappo":
+        assert exp.state_spec["state"].shape == (22,)  # 16 + 2N
+    else:
+        assert exp.state_spec is None
     assert sum(isinstance(c, bt.CoopPushMetrics) for c in exp.callbacks) == 1
     exp.run()
     assert exp.n_iters_performed == 2 and exp.total_frames == 400
@@ -103,16 +110,64 @@ def _hydra_value(v) -> str:
     return "[" + ",".join(map(str, v)) + "]" if isinstance(v, list) else str(v)
 
 
+#: the recipe's overrides on BenchMARL's command line (docs/ecosystem.md, "A recipe that learns")
+RECIPE = ["experiment=coop_push", "model=layers/coop_push_mlp", "model@critic_model=layers/coop_push_mlp"]
+
+
 def test_benchmarl_command_line(tmp_path):
-    """``python -m benchmarl.run algorithm=mappo task=coop_push/line`` via the Hydra plugin."""
+    """``python -m benchmarl.run algorithm=coop_mappo task=coop_push/line experiment=coop_push ...``
+    (the recipe) via the Hydra plugin: it runs and logs the tracking metrics."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    base = [sys.executable, "-m", "benchmarl.run", "algorithm=mappo", "task=coop_push/line"]
+    base = [sys.executable, "-m", "benchmarl.run", "algorithm=coop_mappo", "task=coop_push/line", *RECIPE]
     exp = [f"experiment.{k}={_hydra_value(v)}" for k, v in TINY.items() if k != "max_n_iters"]
     proc = subprocess.run([*base, "task.max_cycles=50", "experiment.max_n_iters=1", *exp,
                            f"experiment.save_folder={tmp_path}"], capture_output=True, text=True,
                           timeout=300, cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "coopmappo_line" in " ".join(p.name for p in tmp_path.iterdir())
     _check_logged(tmp_path, LOGGED + EVAL_LOGGED, iters=1)
+
+
+@pytest.mark.parametrize("algorithm", ["coop_mappo", "coop_ippo"])
+def test_command_line_resolves_the_recipe(algorithm, tmp_path):
+    """The names of the recipe resolve, on the command line's config path, to the recipe's algorithm
+    (advantage normalisation in the loss, a state-independent Gaussian scale), batch layout and
+    networks; MAPPO's critic reads the joint observations unless ``task.global_state=true``."""
+    import torch
+    from benchmarl.hydra_config import load_experiment_from_hydra
+    from hydra import compose, initialize_config_module
+    from tensordict.nn.distributions import AddStateIndependentNormalScale
+    from torchrl.modules import IndependentNormal
+
+    from coop_env.benchmarl_algorithms import ALGORITHMS
+
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    with initialize_config_module(config_module="benchmarl.conf", version_base=None):
+        here = [f"experiment.save_folder={tmp_path}"]
+        cfg = compose("config", overrides=[f"algorithm={algorithm}", "task=coop_push/line", *RECIPE,
+                                           "task.max_cycles=50", *here])
+        state = compose("config", overrides=[f"algorithm={algorithm}", "task=coop_push/line", *RECIPE,
+                                             "task.global_state=true", *here])
+        with pytest.raises(Exception, match="global_state"):
+            compose("config", overrides=[f"algorithm={algorithm}", "task=coop_push/line", "task.global_state=maybe"])
+    assert cfg.experiment.on_policy_collected_frames_per_batch == 4096 and cfg.experiment.lr == 1e-3
+    assert list(cfg.model.num_cells) == list(cfg.critic_model.num_cells) == [128, 128]
+    exp = load_experiment_from_hydra(cfg, task_name="coop_push/line")
+    assert isinstance(exp.algorithm_config, ALGORITHMS[algorithm]) and exp.state_spec is None
+    loss = exp.losses["fingers"]
+    assert loss.normalize_advantage
+    assert {m.distribution_class for m in exp.policy.modules() if hasattr(m, "distribution_class")} == {
+        IndependentNormal}
+    scales = [m for m in exp.policy.modules() if isinstance(m, AddStateIndependentNormalScale)]
+    assert len(scales) == 1
+    torch.testing.assert_close(scales[0].state_independent_scale.detach(), torch.full((2,), -0.5))
+    assert list(exp.model_config.num_cells) == [128, 128]
+    critic_in = loss.critic_network.in_keys
+    assert ("fingers", "observation") in critic_in and "state" not in critic_in
+    if algorithm == "coop_mappo":
+        with_state = load_experiment_from_hydra(state, task_name="coop_push/line")
+        assert "state" in with_state.losses["fingers"].critic_network.in_keys
 
 
 def test_hydra_task_config_checked():
