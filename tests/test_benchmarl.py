@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(max_n_iters=2, max_n_frames=None, on_policy_collected_frames_per_batch=200,
             on_policy_n_envs_per_worker=4, on_policy_n_minibatch_iters=1, on_policy_minibatch_size=100,
             evaluation_interval=200, evaluation_episodes=2, loggers=["csv"], render=False,
-            create_json=False, checkpoint_at_end=False)
+            create_json=False, checkpoint_at_end=False, checkpoint_interval=0)
 LOGGED = ("collection_info_pos_err", "collection_info_max_normal", "collection_info_max_normal_max",
           "collection_fingers_info_normal_force", "collection_info_rms_pos_err", "collection_info_success",
           "collection_info_mean_max_normal", "collection_info_terminated")

@@ -1,0 +1,144 @@
+"""Evaluate runs of the BenchMARL recipe (``python -m benchmarl.run algorithm=coop_mappo|coop_ippo
+task=coop_push/<task> experiment=coop_push ...``, docs/ecosystem.md) and plot their learning curves.
+
+Each run's newest checkpoint is loaded with ``coop_env.benchmarl_task.BenchMARLPolicy`` and
+evaluated as ``coop-push evaluate`` does (``train.evaluation.protocol.evaluate_policy_on_seeds`` on
+``evaluation_seeds(seed, episodes)``, deterministic actions; IQM over the episodes, success: mean),
+beside the planner (``baseline``) on the same seeds. The wall time of a run is the time from its
+Hydra config (written at the start) to that checkpoint. The curves are the runs' own csv logs:
+``eval/info/rms_pos_err`` and ``eval/info/mean_max_normal`` (BenchMARL's deterministic evaluation
+episodes, every ``evaluation_interval`` frames) against the frames. Needs BenchMARL (and matplotlib
+for ``--plot``). Usage::
+
+    python docs/benchmarl_recipe.py RUN_DIR... [--episodes 32] [--json out.json] [--plot curves.png]
+
+``RUN_DIR``: a run's ``experiment.save_folder`` (or any folder above its ``checkpoints/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _checkpoint(run: Path) -> Path:
+    found = sorted(run.rglob("checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1]))
+    if not found:
+        raise ValueError(f"run_dir must hold a BenchMARL checkpoint (checkpoints/checkpoint_<frames>.pt), "
+                         f"none under {str(run)!r}")
+    return found[-1]
+
+
+def _scalars(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(iteration, value) of the csv scalar ``name`` of the run."""
+    for f in run.rglob(f"scalars/{name}.csv"):
+        rows = [(float(a), float(b)) for a, b in csv.reader(open(f)) if a]
+        return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    return np.zeros(0), np.zeros(0)
+
+
+def _env_config(experiment: Any) -> Any:
+    from coop_env import make_config
+    from coop_env.benchmarl_task import GLOBAL_STATE
+
+    task = experiment.task
+    return make_config(task=task.task, **{k: v for k, v in task.config.items() if k != GLOBAL_STATE})
+
+
+def evaluate(runs: list[Path], episodes: int, seed: int) -> dict[str, Any]:
+    from coop_env.benchmarl_task import BenchMARLPolicy
+    from train.config.seeds import evaluation_seeds
+    from train.evaluation.protocol import evaluate_policy_on_seeds
+    from train.evaluation.statistics import aggregate
+
+    seeds = evaluation_seeds(seed, episodes)
+    rows, cfg = [], None
+    for run in runs:
+        ckpt = _checkpoint(run)
+        policy = BenchMARLPolicy.from_checkpoint(ckpt)
+        exp = policy.experiment
+        run_cfg = _env_config(exp)
+        if cfg is not None and run_cfg != cfg:
+            raise ValueError(f"runs must share one env configuration; {str(run)!r} differs")
+        cfg = run_cfg
+        agg = aggregate(evaluate_policy_on_seeds(policy, cfg, seeds, traces=False)["episodes"])
+        start = min(run.rglob(".hydra/config.yaml"), key=lambda p: p.stat().st_mtime, default=ckpt)
+        rows.append(dict(run=str(run), algorithm=exp.algorithm_name, seed=exp.seed,
+                         frames=int(ckpt.stem.split("_")[-1]),
+                         frames_per_batch=exp.config.on_policy_collected_frames_per_batch,
+                         wall_s=round(ckpt.stat().st_mtime - start.stat().st_mtime),
+                         rms_pos_err_cm=100 * agg["rms_pos_err"]["iqm"], mean_max_normal=agg["mean_max_normal"]["iqm"],
+                         success=agg["success"]["mean"], aggregate=agg))
+    planner = aggregate(evaluate_policy_on_seeds("baseline", cfg, seeds, traces=False)["episodes"])
+    return dict(env_config=cfg.to_dict(), seeds=seeds, runs=rows, planner=dict(
+        rms_pos_err_cm=100 * planner["rms_pos_err"]["iqm"], mean_max_normal=planner["mean_max_normal"]["iqm"],
+        success=planner["success"]["mean"], aggregate=planner))
+
+
+def table(result: dict[str, Any]) -> str:
+    lines = ["| algorithm | seed | frames | rms pos err (cm) | mean max F_n (N) | success | wall time (min) |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in result["runs"]:
+        lines.append(f"| {r['algorithm']} | {r['seed']} | {r['frames']:,} | {r['rms_pos_err_cm']:.2f} | "
+                     f"{r['mean_max_normal']:.1f} | {r['success']:.2f} | {r['wall_s'] / 60:.1f} |")
+    p = result["planner"]
+    lines.append(f"| planner (baseline) | - | - | {p['rms_pos_err_cm']:.2f} | {p['mean_max_normal']:.1f} | "
+                 f"{p['success']:.2f} | - |")
+    return "\n".join(lines)
+
+
+def plot(runs: list[Path], result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    colours: dict[str, str] = {}
+    for run, row in zip(runs, result["runs"]):
+        first = row["algorithm"] not in colours
+        c = colours.setdefault(row["algorithm"], f"C{len(colours)}")
+        for ax, name, scale in ((axes[0], "eval_info_rms_pos_err", 100.0),
+                                (axes[1], "eval_info_mean_max_normal", 1.0)):
+            it, v = _scalars(run, name)
+            label = row["algorithm"] if first else None
+            ax.plot((it + 1) * row["frames_per_batch"], v * scale, color=c, alpha=0.8, label=label)
+    p = result["planner"]
+    for ax, value, title in ((axes[0], p["rms_pos_err_cm"], "rms position error (cm)"),
+                             (axes[1], p["mean_max_normal"], "mean max normal force (N)")):
+        ax.axhline(value, color="k", ls="--", lw=1, label="planner")
+        ax.set_xlabel("frames (env steps)")
+        ax.set_title(title)
+    axes[0].set_yscale("log")
+    axes[0].axhline(1.0, color="grey", ls=":", lw=1)
+    axes[0].legend()
+    fig.suptitle(f"BenchMARL recipe, coop_push/{result['env_config']['task']} (evaluation episodes of each run)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--episodes", type=int, default=32)
+    ap.add_argument("--seed", type=int, default=0, help="evaluation seed list (as coop-push evaluate --seed)")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--plot", type=Path)
+    a = ap.parse_args(argv)
+    result = evaluate(a.runs, a.episodes, a.seed)
+    print(table(result))
+    if a.json:
+        a.json.write_text(json.dumps(result, indent=2))
+    if a.plot:
+        plot(a.runs, result, a.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
