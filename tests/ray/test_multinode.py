@@ -51,7 +51,7 @@ def test_two_node_cluster_rllib_and_sweep_survive_node_loss(tmp_path):
                             "--timesteps", "400", "--out", tmp_path / "rllib", *TINY_RLLIB],
                            timeout=150)
         assert rc == 0, err[-3000:]
-        runners = _actors(cluster, "MultiAgentEnvRunner")
+        runners = _actors(cluster, "CoopPushEnvRunner")  # coop-push rllib's default (batched) env runner
         assert {a["Address"]["NodeID"] for a in runners} == {head_id, second_id}, runners
         meta = json.loads((tmp_path / "rllib" / "config.json").read_text())
         assert meta["timesteps_done"] >= 400 and meta["training"]["num_env_runners"] == 2
