@@ -64,12 +64,12 @@ def evaluate(runs: list[Path], episodes: int, seed: int) -> dict[str, Any]:
         policy = BenchMARLPolicy.from_checkpoint(ckpt)
         exp = policy.experiment
         run_cfg = _env_config(exp)
-        if cfg is not None and run_cfg != cfg:
+        if cfg is not None and run_cfg.to_dict() != cfg.to_dict():
             raise ValueError(f"runs must share one env configuration; {str(run)!r} differs")
         cfg = run_cfg
         agg = aggregate(evaluate_policy_on_seeds(policy, cfg, seeds, traces=False)["episodes"])
         start = min(run.rglob(".hydra/config.yaml"), key=lambda p: p.stat().st_mtime, default=ckpt)
-        rows.append(dict(run=str(run), algorithm=exp.algorithm_name, seed=exp.seed,
+        rows.append(dict(run=run.name, algorithm=exp.algorithm_name, seed=exp.seed,
                          frames=int(ckpt.stem.split("_")[-1]),
                          frames_per_batch=exp.config.on_policy_collected_frames_per_batch,
                          wall_s=round(ckpt.stat().st_mtime - start.stat().st_mtime),
