@@ -43,6 +43,14 @@ def _scalars(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(0), np.zeros(0)
 
 
+def _frames_to(run: Path, rms_pos_err: float, frames_per_batch: int) -> int | None:
+    """Frames at the run's first evaluation (``eval/info/rms_pos_err``, logged at iteration ``i``
+    after ``(i + 1) * frames_per_batch`` frames) with an rms position error <= ``rms_pos_err``."""
+    it, v = _scalars(run, "eval_info_rms_pos_err")
+    hit = np.flatnonzero(v <= rms_pos_err)
+    return int((it[hit[0]] + 1) * frames_per_batch) if hit.size else None
+
+
 def _env_config(experiment: Any) -> Any:
     from coop_env import make_config
     from coop_env.benchmarl_task import GLOBAL_STATE
@@ -69,10 +77,12 @@ def evaluate(runs: list[Path], episodes: int, seed: int) -> dict[str, Any]:
         cfg = run_cfg
         agg = aggregate(evaluate_policy_on_seeds(policy, cfg, seeds, traces=False)["episodes"])
         start = min(run.rglob(".hydra/config.yaml"), key=lambda p: p.stat().st_mtime, default=ckpt)
+        per_batch = exp.config.collected_frames_per_batch(exp.on_policy)
         rows.append(dict(run=run.name, algorithm=exp.algorithm_name, seed=exp.seed,
                          frames=int(ckpt.stem.split("_")[-1]),
-                         frames_per_batch=exp.config.on_policy_collected_frames_per_batch,
+                         frames_per_batch=per_batch,
                          wall_s=round(ckpt.stat().st_mtime - start.stat().st_mtime),
+                         frames_to_1cm=_frames_to(run, 0.01, per_batch),
                          rms_pos_err_cm=100 * agg["rms_pos_err"]["iqm"], mean_max_normal=agg["mean_max_normal"]["iqm"],
                          success=agg["success"]["mean"], aggregate=agg))
     planner = aggregate(evaluate_policy_on_seeds("baseline", cfg, seeds, traces=False)["episodes"])
@@ -82,14 +92,15 @@ def evaluate(runs: list[Path], episodes: int, seed: int) -> dict[str, Any]:
 
 
 def table(result: dict[str, Any]) -> str:
-    lines = ["| algorithm | seed | frames | rms pos err (cm) | mean max F_n (N) | success | wall time (min) |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| algorithm | seed | frames | rms pos err (cm) | mean max F_n (N) | success | wall time (min) "
+             "| frames to <= 1 cm (training evaluations) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in result["runs"]:
+        to = "-" if r["frames_to_1cm"] is None else f"{r['frames_to_1cm']:,}"
         lines.append(f"| {r['algorithm']} | {r['seed']} | {r['frames']:,} | {r['rms_pos_err_cm']:.2f} | "
-                     f"{r['mean_max_normal']:.1f} | {r['success']:.2f} | {r['wall_s'] / 60:.1f} |")
+                     f"{r['mean_max_normal']:.1f} | {r['success']:.2f} | {r['wall_s'] / 60:.1f} | {to} |")
     p = result["planner"]
     lines.append(f"| planner (baseline) | - | - | {p['rms_pos_err_cm']:.2f} | {p['mean_max_normal']:.1f} | "
-                 f"{p['success']:.2f} | - |")
+                 f"{p['success']:.2f} | - | - |")
     return "\n".join(lines)
 
 
