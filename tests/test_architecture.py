@@ -25,7 +25,8 @@ LEARNER_RANKS = {"process": 0, "sb3": 1, "rllib": 1, "frameworks": 2}
 OPTIONAL = {"ray", "grpc", "torchrl", "matplotlib", "sb3_contrib", "vmas", "mpe2", "imageio_ffmpeg"}
 #: (file, module) imported inside a function for a reason of its own
 EXCEPTIONS = {("train/bench/peers.py", "torch"),  # VMAS' threads, only when the peers are measured
-              ("train/commands/bench.py", "train.bench.training")}  # torch only for bench --train
+              ("train/commands/bench.py", "train.bench.training"),  # torch only for bench --train
+              ("train/learners/rllib/algorithm.py", "coop_env.rllib_env")}  # imports ray, when RLlib runs
 MAX_LINES, MAX_PARAMS = 500, 12
 
 
