@@ -4,9 +4,11 @@
     python docs/scale_out_figures.py --out /tmp/so --budget 20000 --throughput-steps 8192 \\
         --sweep-steps 20000                                          # a quick look
 
-1. RLlib PPO throughput (``coop-push rllib --mode shared``) with 1 and 2 env runners:
-   environment steps per second of whole iterations (sampling and learning), the first
-   iteration (start-up) left out.
+1. RLlib PPO throughput (``coop-push rllib --mode shared``) with 1 and 2 env runners, each
+   ``--env-runners`` kind (``batched``: one batched core per runner; ``rllib``: RLlib's runner
+   over separate PettingZoo envs) side by side in ``--rounds`` interleaved rounds: environment
+   steps per second of whole iterations (sampling and learning), the first iteration (start-up)
+   left out.
 2. SB3 (``coop-push train --mode shared``) against RLlib (``coop-push rllib --mode shared``,
    one env runner) at the same budget of environment steps: tracking error and force
    (``coop-push evaluate`` on the same 32 evaluation episodes, IQM) and wall clock.
@@ -60,6 +62,9 @@ def main() -> int:
     ap.add_argument("--sweep-steps", type=int, default=100_000, help="env steps per grid run")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--skip", nargs="*", default=[], choices=["throughput", "budget", "sweep"])
+    ap.add_argument("--env-runners", nargs="+", default=["batched", "rllib"], choices=["batched", "rllib"],
+                    help="RLlib env runner kinds whose throughput is measured side by side")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the throughput runs")
     a = ap.parse_args()
     out = Path(a.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -67,12 +72,20 @@ def main() -> int:
                  "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                  "nproc": os.cpu_count(), "load_average_at_start": os.getloadavg()[0]}
     if "throughput" not in a.skip:
+        for r in range(a.rounds):  # interleaved: each round runs every runner kind and count once
+            for k in (1, 2):
+                for kind in a.env_runners:
+                    name = f"{kind}_{k}_runners"
+                    run = out / f"throughput-{name}-{r}"
+                    wall = sh(["rllib", "--mode", "shared", "--timesteps", str(a.throughput_steps),
+                               "--num-env-runners", str(k), "--env-runner", kind, "--out", str(run),
+                               "--quiet"], out / f"throughput-{name}-{r}.log")
+                    fig.setdefault(f"rllib_env_steps_per_s_{name}", []).append(round(throughput(run), 1))
+                    fig.setdefault(f"rllib_wall_clock_s_{name}", []).append(round(wall, 1))
         for k in (1, 2):
-            run = out / f"throughput-{k}"
-            wall = sh(["rllib", "--mode", "shared", "--timesteps", str(a.throughput_steps),
-                       "--num-env-runners", str(k), "--out", str(run), "--quiet"], out / f"throughput-{k}.log")
-            fig[f"rllib_env_steps_per_s_{k}_runners"] = round(throughput(run), 1)
-            fig[f"rllib_wall_clock_s_{k}_runners"] = round(wall, 1)
+            if {"batched", "rllib"} <= set(a.env_runners):
+                fig[f"batched_over_rllib_{k}_runners"] = [round(b / r, 2) for b, r in zip(
+                    fig[f"rllib_env_steps_per_s_batched_{k}_runners"], fig[f"rllib_env_steps_per_s_rllib_{k}_runners"])]
     if "budget" not in a.skip:
         runs = {"sb3-shared": ["train", "--mode", "shared", "--no-progress"],
                 "rllib-shared": ["rllib", "--mode", "shared", "--num-env-runners", "1"]}
