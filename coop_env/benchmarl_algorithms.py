@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import MISSING, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from benchmarl.algorithms import Ippo, IppoConfig, Mappo, MappoConfig, algorithm_config_registry
 from benchmarl.models.common import ModelConfig
@@ -90,10 +90,20 @@ class CoopIppo(_CoopPPO, Ippo):
     """BenchMARL's IPPO with the recipe's fields (module docstring)."""
 
 
+@dataclass
 class _CoopConfig:
-    """``get_from_yaml`` reading the shipped yaml ``algorithm/<name>.yaml`` by default."""
+    """The recipe's fields (module docstring) and ``get_from_yaml`` reading the shipped yaml
+    ``algorithm/<name>.yaml`` by default; ``algorithm``: the class the config builds."""
 
-    name: str
+    name: ClassVar[str]
+    algorithm: ClassVar[type]
+    normalize_advantage: bool = MISSING
+    state_independent_scale: bool = MISSING
+    scale_init: float = MISSING
+
+    @classmethod
+    def associated_class(cls) -> type:
+        return cls.algorithm
 
     @classmethod
     def get_from_yaml(cls, path: str | None = None):
@@ -105,13 +115,7 @@ class CoopMappoConfig(_CoopConfig, MappoConfig):
     """Config of :class:`CoopMappo` (``algorithm=coop_mappo``): MAPPO's fields and the recipe's."""
 
     name = "coop_mappo"
-    normalize_advantage: bool = MISSING
-    state_independent_scale: bool = MISSING
-    scale_init: float = MISSING
-
-    @staticmethod
-    def associated_class() -> type:
-        return CoopMappo
+    algorithm = CoopMappo
 
 
 @dataclass
@@ -119,13 +123,7 @@ class CoopIppoConfig(_CoopConfig, IppoConfig):
     """Config of :class:`CoopIppo` (``algorithm=coop_ippo``): IPPO's fields and the recipe's."""
 
     name = "coop_ippo"
-    normalize_advantage: bool = MISSING
-    state_independent_scale: bool = MISSING
-    scale_init: float = MISSING
-
-    @staticmethod
-    def associated_class() -> type:
-        return CoopIppo
+    algorithm = CoopIppo
 
 
 #: BenchMARL algorithm name -> config class of the recipe's algorithms
