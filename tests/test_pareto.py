@@ -60,3 +60,28 @@ def test_tiny_sweep_writes_the_front(tmp_path):
     # the finished run is not trained again
     assert jobs(tmp_path, ["paper"], ["centralized-wrench"], [0.5], [0], 128, ["--max-cycles", "30"], []) == []
 
+
+
+def test_cached_evaluations_are_redone_when_the_evaluated_code_changes(tmp_path, monkeypatch):
+    import train.evaluation.protocol as protocol
+    from train.experiments import pareto as pareto_mod
+
+    calls = []
+    key = {"seeds": [1], "code": protocol.evaluation_code_version()}
+
+    def compute():
+        calls.append(1)
+        return [{"rms_pos_err": float(len(calls))}]
+
+    path = tmp_path / "x_eval.json"
+    assert pareto_mod._cached_eval(path, key, compute) == [{"rms_pos_err": 1.0}]
+    assert pareto_mod._cached_eval(path, key, compute) == [{"rms_pos_err": 1.0}] and len(calls) == 1
+    # another version of the code (a digest over the evaluated packages' sources) evaluates again
+    monkeypatch.setattr(protocol, "_EVALUATED_CODE", ("coop_env",))
+    protocol.evaluation_code_version.cache_clear()
+    try:
+        other = protocol.evaluation_code_version()
+    finally:
+        protocol.evaluation_code_version.cache_clear()
+    assert other != key["code"] and len(other) == 16
+    assert pareto_mod._cached_eval(path, {**key, "code": other}, compute) == [{"rms_pos_err": 2.0}]

@@ -21,6 +21,9 @@ BenchMARL logs). Aggregates over episodes and runs: :mod:`train.evaluation.stati
 
 from __future__ import annotations
 
+import hashlib
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,7 +33,24 @@ from coop_env import CoopPushCore, EnvConfig
 from coop_env.metrics import HIGHER_IS_BETTER, METRICS, SUCCESS_POS, SUCCESS_THETA, EpisodeMetrics
 
 __all__ = ["METRICS", "HIGHER_IS_BETTER", "SUCCESS_POS", "SUCCESS_THETA", "make_eval_policy",
-           "evaluate_policy_on_seeds"]
+           "evaluate_policy_on_seeds", "evaluation_code_version"]
+
+#: the packages whose code decides an evaluation's numbers: the physics and views, the analytic
+#: policies, the learners' loaders and this protocol
+_EVALUATED_CODE = ("coop_env", "baselines", "train/evaluation", "train/learners")
+
+
+@cache
+def evaluation_code_version() -> str:
+    """A digest of the source files that decide an evaluation's episodes (:data:`_EVALUATED_CODE`),
+    for caches of evaluations: any edit of them, e.g. a new commit, gives a new version."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for pkg in _EVALUATED_CODE:
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def make_eval_policy(spec: Any, cfg: EnvConfig, num_envs: int, core: CoopPushCore) -> Any:

@@ -17,7 +17,8 @@ trajectory, so this is "the planner's tracking at the least force any split can 
 
 Resumable: a run directory whose ``config.json`` reports the asked number of steps is not trained
 again (an interrupted one is resumed), and each run's evaluation is cached in it
-(``pareto_eval.json``, keyed by the evaluation seeds and configuration). Outputs in the output directory:
+(``pareto_eval.json``, keyed by the evaluation seeds, the configuration and the version of the
+evaluated code, :func:`train.evaluation.protocol.evaluation_code_version`). Outputs in the output directory:
 ``pareto.json``, ``pareto.png``, ``pareto.md``; run directories ``PRESET/METHOD-fW-sS``
 (:func:`train.config.methods.run_name`). The grid is a :class:`ParetoGrid`.
 """
@@ -40,7 +41,7 @@ from coop_env import make_config
 from coop_env.presets import PRESETS
 from train.config.methods import METHODS, method, run_name
 from train.config.seeds import evaluation_seeds
-from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds
+from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds, evaluation_code_version
 from train.evaluation.statistics import aggregate_matrix
 from train.learners.frameworks import policy_source
 from train.runs.checkpoint import read_meta
@@ -253,7 +254,8 @@ def pareto(out: str | Path, grid: ParetoGrid | None = None, n_jobs: int = 2, ver
                                "force_tolerance": FORCE_TOLERANCE, "presets": {}}
     for p in g.presets:
         cfg = make_config(preset=p, **g.env)
-        key = {"seeds": seeds_eval, "env_config": json.loads(json.dumps(cfg.to_dict()))}
+        key = {"seeds": seeds_eval, "env_config": json.loads(json.dumps(cfg.to_dict())),
+               "code": evaluation_code_version()}
         points = {}
         for name in POINTS:
             eps = _cached_eval(out / p / f"{name}_eval.json", key,
