@@ -3,7 +3,8 @@
 Collects rollouts of ``coop-push train``'s default recipe (centralized unless ``--mode``, 128
 environments x 32 steps, minibatches of 1024, 5 epochs, two 128x128 tanh networks, fused Adam) and
 runs on each, one after the other on the same data, SB3's own update (``PPO.train``) and LeanPPO's
-(``train/learners/sb3/fast_update.py``: the same loss, minibatches and optimizer, written out).
+(``train/learners/sb3/fast_update.py``: the same loss, minibatches and optimizer, written out;
+its products through numpy's BLAS).
 Prints one JSON object:
 
 - ``paths.<sb3|fast>.ms_per_update``: median [min, max] wall time of an update, and its CPU time
@@ -19,8 +20,9 @@ Prints one JSON object:
   pass, bias sums and tanh derivatives;
 - ``bare_gemm``: the same matrix products (every forward and backward product of one minibatch,
   the input gradient of the first layers left out as both paths skip it) as bare float32 GEMMs
-  on hot data, and one 1024x128x128 product: the rate the hardware allows for these shapes, the
-  reference of the ``fraction_of_bare_gemm`` of each path.
+  on hot data, and one 1024x128x128 product, with torch's BLAS (``torch.mm``: SB3's path) and
+  numpy's (``np.matmul``: the fast path's): the rate each library allows for these shapes, the
+  reference of the ``fraction_of_bare_gemm`` of the path that uses it.
 
 Used by docs/performance.md::
 
@@ -112,14 +114,13 @@ def _wrap_fast(ph: Phases, model) -> None:
     import torch as th
 
     from train.learners.sb3 import fast_update as fu
+    from train.learners.sb3 import update_kernels as uk
     ph.wrap(th, "index_select", "minibatches (one gather per epoch)")
-    ph.wrap(th, "addmm", "forward: matrix products")
-    ph.wrap(fu, "tanh_", "forward: tanh")
-    ph.wrap(fu, "_heads_and_loss", "heads, loss and their gradients (one compiled pass)")
-    ph.wrap(th, "mm", "backward: matrix products")
-    for name in ("_tanh_backward", "_threshold_backward"):
-        ph.wrap(fu, name, "backward: bias sums, activation derivatives")
-    ph.wrap(th, "sum", "backward: bias sums, activation derivatives")
+    ph.wrap(fu._Net, "forward", "forward: matrix products (np.matmul)")  # less the nested passes below
+    ph.wrap(uk, "bias_act", "forward: bias and tanh (one compiled pass)")
+    ph.wrap(uk, "heads_and_loss", "heads, loss and their gradients (one compiled pass)")
+    ph.wrap(fu._Net, "backward", "backward: matrix products (np.matmul)")
+    ph.wrap(uk, "act_backward", "backward: bias sums, activation derivatives")
     ph.wrap(fu.MlpUpdate, "_clip_grad_norm", "gradient clipping")
     ph.wrap(model.policy.optimizer, "step", "optimizer (Adam step)")  # its first step
     for name in ("_fused_adam_", "_foreach_add_"):  # then its kernels, called directly
@@ -137,30 +138,36 @@ def _matmul_shapes(dims_pi: list[int], dims_vf: list[int], m: int) -> list[tuple
 
 
 def _bare_gemm(shapes: list[tuple[int, int, int]], reps: int) -> dict[str, float]:
+    """The rate of the update's products as bare GEMMs on hot data, with torch's BLAS (``torch.mm``,
+    MKL in torch's wheels) and numpy's (``np.matmul``, OpenBLAS in numpy's wheels; on torch's number
+    of threads, as the fast path runs it), and of one 1024x128x128 product with each."""
     import torch as th
+    from threadpoolctl import ThreadpoolController
     mats = [(th.randn(a, b), th.randn(b, c), th.empty(a, c)) for a, b, c in shapes]
+    mats_np = [tuple(t.numpy() for t in m) for m in mats]
     flop = sum(2 * a * b * c for a, b, c in shapes)
-
-    def run() -> None:
-        for x, w, o in mats:
-            th.mm(x, w, out=o)
-    for _ in range(5):
-        run()
-    best = np.inf
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(10):
-            run()
-        best = min(best, (time.perf_counter() - t0) / 10)
     x, w, o = th.randn(1024, 128), th.randn(128, 128), th.empty(1024, 128)
-    square = np.inf
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(100):
-            th.mm(x, w, out=o)
-        square = min(square, (time.perf_counter() - t0) / 100)
-    return {"update_shapes_gflop_per_s": flop / best / 1e9, "update_shapes_ms_per_minibatch": 1e3 * best,
-            "square_1024x128x128_gflop_per_s": 2 * 1024 * 128 * 128 / square / 1e9}
+    runs = {"torch": (lambda: [th.mm(a, b, out=c) for a, b, c in mats], lambda: th.mm(x, w, out=o)),
+            "numpy": (lambda: [np.matmul(a, b, out=c) for a, b, c in mats_np],
+                      lambda: np.matmul(x.numpy(), w.numpy(), out=o.numpy()))}
+    out = {}
+    with ThreadpoolController().select(user_api="blas").limit(limits=th.get_num_threads()):
+        for lib, (run, square_run) in runs.items():
+            for _ in range(5):
+                run()
+            best = square = np.inf
+            for _ in range(reps):
+                t0 = time.perf_counter()
+                for _ in range(10):
+                    run()
+                best = min(best, (time.perf_counter() - t0) / 10)
+                t0 = time.perf_counter()
+                for _ in range(100):
+                    square_run()
+                square = min(square, (time.perf_counter() - t0) / 100)
+            out[lib] = {"update_shapes_gflop_per_s": flop / best / 1e9, "update_shapes_ms_per_minibatch": 1e3 * best,
+                        "square_1024x128x128_gflop_per_s": 2 * 1024 * 128 * 128 / square / 1e9}
+    return out
 
 
 def _summary(x: list[float]) -> dict[str, float]:
@@ -243,7 +250,7 @@ def main() -> None:
             "ms_per_update": {k: 1e3 * v for k, v in _summary(t["wall"]).items()},
             "cpu_ms_per_update": {k: 1e3 * v for k, v in _summary(t["cpu"]).items()},
             "update_bound_env_steps_per_s": samples // spe / wall, "effective_gflop_per_s": gflops,
-            "fraction_of_bare_gemm": gflops / bare["update_shapes_gflop_per_s"],
+            "fraction_of_bare_gemm": gflops / bare["torch" if path == "sb3" else "numpy"]["update_shapes_gflop_per_s"],
             "phases": {k: round(v, 4) for k, v in shares.items()}}
     out["fast_vs_sb3"] = {
         "wall_ratio_of_medians": out["paths"]["sb3"]["ms_per_update"]["median"]

@@ -2,10 +2,11 @@
 ``PPO.train`` on the same rollout.
 
 Tolerance: after a whole update (every epoch and minibatch) the parameters may differ from SB3's by
-float32 rounding only. The two compute the same sums in a different order (BLAS blocking, the
-gradient of a weight as ``dZ^T X`` instead of autograd's ``(X^T dZ)^T``, a tanh within 5 ulp), so
+float32 rounding only. The two compute the same sums in a different order (numpy's BLAS instead of
+torch's and its blocking, the gradient of a weight as ``dZ^T X`` instead of autograd's
+``(X^T dZ)^T``, the bias gradients and the gradient norm summed in float64, a tanh within 5 ulp), so
 each gradient differs by a few float32 ulp; Adam (eps 1e-5) turns that into steps that differ by
-about 1e-7 of the learning rate's scale. ``ATOL`` = 1e-6 is ten times the largest difference
+about 1e-7 of the learning rate's scale. ``ATOL`` = 1e-6 is eight times the largest difference
 measured over these cases and 1/20 of the smallest parameter movement of the update (checked
 below), so a wrong gradient (a sign, a missing term, a wrong minibatch) cannot pass.
 """
@@ -21,6 +22,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from coop_env import make_config
 from train.config.settings import TrainConfig
+from train.learners.sb3 import update_kernels as uk
 from train.learners.sb3.fast_update import MlpUpdate, supported, tanh_
 from train.learners.sb3.lean_ppo import LeanPPO
 from train.learners.sb3.networks import policy_class, policy_kwargs
@@ -105,6 +107,49 @@ def test_one_update_equals_sb3_with_other_settings(case):
 def test_three_updates_with_adam_state_equal_sb3():
     sb3, lean = _pair(n_envs=4)
     _assert_same_update(sb3, lean, _update_both(sb3, lean, updates=3))
+
+
+def test_fast_updates_around_one_of_sb3s_equal_sb3():
+    """SB3's update in between (its zero_grad sets every .grad to None) and the fast one again."""
+    sb3, lean = _pair(n_envs=4)
+    rb = copy.deepcopy(lean.rollout_buffer)
+    before = [p.detach().clone() for p in sb3.policy.parameters()]
+    for k, fast in enumerate((True, False, True)):
+        lean.fast_update = fast
+        for m in (sb3, lean):
+            np.random.seed(11 + k)
+            m.train()
+            m.rollout_buffer = copy.deepcopy(rb)
+        assert all(p.grad is not None for p in lean.policy.parameters())
+    _assert_same_update(sb3, lean, before)
+
+
+def test_kernels_equal_torch():
+    """Each compiled pass against torch on random data: bias + activation, the activation
+    derivative with the bias gradient, the gradient clipping."""
+    g = th.Generator().manual_seed(0)
+    x, b, d = th.randn(64, 48, generator=g) * 3, th.randn(48, generator=g), th.randn(64, 48, generator=g)
+    for act, f, atol in ((uk.TANH, th.tanh, 3e-7), (uk.RELU, th.relu, 0.0), (uk.IDENTITY, lambda v: v, 0.0)):
+        h = x.clone().numpy()
+        uk.bias_act(h, b.numpy(), act)
+        np.testing.assert_allclose(h, f(x + b).numpy(), rtol=0, atol=atol)
+        y = th.from_numpy(h)
+        want = d * (1 - y * y) if act == uk.TANH else (d * (y > 0) if act == uk.RELU else d)
+        dh, g_b = d.clone().numpy(), np.empty(48, np.float32)
+        uk.act_backward(dh, h, act, g_b)  # 1 - y^2 with one rounding (a fused multiply-add)
+        np.testing.assert_allclose(dh, want.numpy(), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(g_b, want.sum(0).numpy(), rtol=1e-5, atol=1e-5)
+    for max_norm in (0.5, 1e3):  # clipped, and left alone
+        grads = [th.randn(128, 63, generator=g), th.randn(6, generator=g)]
+        flat = th.cat([v.reshape(-1) for v in grads])
+        ps = [th.nn.Parameter(th.zeros_like(v)) for v in grads]
+        for p, v in zip(ps, grads):
+            p.grad = v.clone()
+        th.nn.utils.clip_grad_norm_(ps, max_norm)
+        uk.clip_by_norm(flat.numpy(), max_norm)
+        np.testing.assert_allclose(flat.numpy(), th.cat([p.grad.reshape(-1) for p in ps]).numpy(), rtol=1e-6)
+        norm = th.linalg.vector_norm(flat).item()
+        assert norm == pytest.approx(max_norm, rel=1e-5) if max_norm < 1 else norm > 80  # |grads| ~ 90
 
 
 def test_kl_early_stop_as_sb3():

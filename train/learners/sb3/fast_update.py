@@ -9,205 +9,47 @@ policy's own optimizer. The numbers are SB3's up to float32 rounding
 (``tests/test_fast_update.py``). What it does differently, each measured with
 ``python docs/update_cost.py``:
 
+- the matrix products through numpy's BLAS (``np.matmul``; OpenBLAS in numpy's wheels, 1.2-1.6x
+  torch's MKL on these shapes on an AMD EPYC), with torch's number of threads (threadpoolctl);
 - tanh: a rational approximation (Eigen's ``ptanh_float``: at most 5 float32 ulp from the exact
-  value, below the rounding of the 128-term sums it is applied to) in one numba pass, where
-  torch's correctly rounded Sleef tanh cost about as much as a 1024x128x128 matrix product;
+  value, below the rounding of the 128-term sums it is applied to) in one numba pass with the
+  bias, where torch's correctly rounded Sleef tanh cost about as much as a 1024x128x128 product;
 - no autograd graph and no distribution objects: the backward pass is the matrix products of
-  each layer (weight gradients written straight into the parameters' ``.grad``);
+  each layer (weight gradients written straight into the parameters' ``.grad``, all views of one
+  flat buffer, so the gradient clipping is one compiled pass), the activation derivatives and
+  bias gradients in one pass per layer;
 - the loss, its gradient with respect to the action means, values and log standard deviations,
   and the logged statistics in one compiled pass per minibatch (no ``.item()`` per statistic);
 - the minibatches gathered once per epoch (one ``index_select`` per array), the layers'
   outputs written into buffers kept from update to update.
 
+The compiled passes are in :mod:`train.learners.sb3.update_kernels`.
 Anything else (other extractors, distributions, recurrent policies, SDE) is not
 :func:`supported` and runs SB3's own ``train``.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from numba import njit
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
+from threadpoolctl import ThreadpoolController
 from torch import nn
 from torch.optim import optimizer as optim_module
 
+from train.learners.sb3 import update_kernels as uk
 from train.learners.sb3.networks import SliceExtractor, _CTDEMlp
+from train.learners.sb3.update_kernels import STATS, tanh_
 
-__all__ = ["MlpUpdate", "supported", "tanh_"]
+__all__ = ["STATS", "MlpUpdate", "supported", "tanh_"]
 
-_tanh_backward = th.ops.aten.tanh_backward.grad_input
-_threshold_backward = th.ops.aten.threshold_backward.grad_input
-
-#: LLVM may fuse multiply-adds; no other fast-math (NaN and infinity behave as in torch)
-_FASTMATH = {"contract"}
-
-
-@njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _tanh_kernel(x: np.ndarray) -> None:  # pragma: no cover - compiled
-    """tanh in place on a contiguous float32 vector: Eigen's rational approximation
-    (``generic_fast_tanh_float``) of the input clamped to +-7.9."""
-    c = np.float32(7.90531110763549805)
-    for i in range(x.size):
-        x0 = x[i]
-        v = c if x0 > c else x0  # NaN stays NaN
-        v = -c if v < -c else v
-        v2 = v * v
-        p = v2 * np.float32(-2.76076847742355e-16) + np.float32(2.00018790482477e-13)
-        p = v2 * p + np.float32(-8.60467152213735e-11)
-        p = v2 * p + np.float32(5.12229709037114e-08)
-        p = v2 * p + np.float32(1.48572235717979e-05)
-        p = v2 * p + np.float32(6.37261928875436e-04)
-        p = v2 * p + np.float32(4.89352455891786e-03)
-        q = v2 * np.float32(1.19825839466702e-06) + np.float32(1.18534705686654e-04)
-        q = v2 * q + np.float32(2.26843463243900e-03)
-        q = v2 * q + np.float32(4.89352518554385e-03)
-        t = v * p / q
-        a = abs(x0)
-        t = x0 if a < np.float32(0.0004) else t  # tanh(x) rounds to x there, and to +-1 above 9
-        x[i] = (np.float32(1.0) if x0 > 0 else np.float32(-1.0)) if a > np.float32(9.0) else t
-
-
-def tanh_(x: th.Tensor) -> th.Tensor:
-    """``x.tanh_()`` for a contiguous float32 CPU tensor, to within 5 float32 ulp (see the module
-    docstring); returns ``x``."""
-    if x.dtype != th.float32 or not x.is_contiguous() or x.device.type != "cpu":
-        raise ValueError(f"x must be a contiguous float32 CPU tensor, got {x.dtype} on {x.device}, "
-                         f"contiguous={x.is_contiguous()}")
-    _tanh_kernel(x.detach().numpy().reshape(-1))
-    return x
-
-
-#: the statistics of one minibatch, in the order :func:`_heads_and_loss` writes them
-STATS = ("policy_gradient_loss", "value_loss", "entropy_loss", "clip_fraction", "approx_kl", "loss")
-#: ``act`` codes of :func:`_heads_and_loss`: the activation before the heads
-_ACT = {None: 0, nn.Tanh: 1, nn.ReLU: 2}
-
-
-@njit(cache=True, fastmath={"contract", "reassoc"}, error_model="numpy")
-def _heads_and_loss(actor, critic, batch, log_std, g_log_std, coefs, stats):  # pragma: no cover - compiled
-    """The two heads (action means, value), SB3's PPO loss, its gradient and its statistics, and
-    the heads' backward pass, for one minibatch of M samples, one sample at a time.
-
-    ``actor`` = (H (M, h): the actor's last hidden output, W (A, h), b (A,), then written: d loss /
-    d (pre-activation of H) (M, h), W.grad, b.grad, then the activation that produced H:
-    :data:`_ACT`); ``critic`` likewise with a (1, h) head;
-    ``batch`` = (actions (M, A), old log-probabilities, advantages, returns, old values);
-    ``coefs`` = (clip range, value clip range or NaN, ent_coef, vf_coef, normalize advantages
-    0/1). Writes d loss / d log_std and
-    :data:`STATS`. Elementwise as torch computes it (``torch.distributions.Normal``, eq. 7 and 9
-    of Schulman et al. 2017), in float32; the losses summed in float64.
-    """
-    hp, wa, ba, dzp, g_wa, g_ba, act_p = actor
-    hv, wv, bv, dzv, g_wv, g_bv, act_v = critic
-    actions, old_log_prob, advantages, returns, old_values = batch
-    M, A = actions.shape
-    f32 = np.float32
-    clip, clip_vf, ent_coef, vf_coef = f32(coefs[0]), coefs[1], coefs[2], coefs[3]
-    adv_mean, adv_scale = 0.0, 1.0
-    if coefs[4] > 0 and M > 1:  # (adv - mean) / (std + 1e-8), std with Bessel's correction
-        s = 0.0
-        for i in range(M):
-            s += advantages[i]
-        adv_mean = s / M
-        s = 0.0
-        for i in range(M):
-            s += (advantages[i] - adv_mean) ** 2
-        adv_scale = math.sqrt(s / (M - 1)) + 1e-8
-    scale = np.exp(log_std)  # Normal(mean, exp(log_std)): var = scale^2, log(scale)
-    var2 = f32(2.0) * scale * scale
-    log_scale = np.log(scale)
-    log_sqrt_2pi = f32(math.log(math.sqrt(2.0 * math.pi)))
-    lo, hi = f32(1.0) - clip, f32(1.0) + clip
-    g_wa[:] = 0.0
-    g_ba[:] = 0.0
-    g_wv[:] = 0.0
-    g_bv[:] = 0.0
-    dls = np.zeros(A)
-    mean = np.empty(A, np.float32)
-    d_mean = np.empty(A, np.float32)
-    d_v = np.empty(1, np.float32)
-    pg = vl = clipped = kl = 0.0
-    for i in range(M):
-        h = hp[i]
-        for j in range(A):
-            acc = f32(0.0)
-            for k in range(h.size):
-                acc += h[k] * wa[j, k]
-            mean[j] = acc + ba[j]
-        lp = f32(0.0)
-        for j in range(A):
-            d = actions[i, j] - mean[j]
-            lp += -(d * d) / var2[j] - log_scale[j] - log_sqrt_2pi
-        log_ratio = lp - old_log_prob[i]
-        ratio = np.exp(log_ratio)
-        adv = f32((advantages[i] - adv_mean) / adv_scale)
-        l1 = adv * ratio
-        l2 = adv * min(max(ratio, lo), hi)
-        pg += min(l1, l2)
-        clipped += abs(ratio - f32(1.0)) > clip
-        kl += (ratio - 1.0) - log_ratio
-        # torch.minimum's gradient: to the smaller input, half to each on a tie; the clamp's
-        # gradient flows inside [lo, hi]
-        w1 = f32(1.0) if l1 < l2 else (f32(0.5) if l1 == l2 else f32(0.0))
-        w2 = (f32(1.0) - w1) if lo <= ratio <= hi else f32(0.0)
-        g = -(adv * ratio) * (w1 + w2) / f32(M)  # d loss / d log_prob
-        for j in range(A):
-            d = actions[i, j] - mean[j]
-            d_mean[j] = g * f32(2.0) * d / var2[j]
-            dls[j] += g * (f32(2.0) * d * d / var2[j] - f32(1.0))
-            g_ba[j] += d_mean[j]
-        _head_backward(h, wa, d_mean, g_wa, dzp[i], act_p)
-        # value head and loss: mse(returns, values), values optionally clipped around the old ones
-        h = hv[i]
-        acc = f32(0.0)
-        for k in range(h.size):
-            acc += h[k] * wv[0, k]
-        v = acc + bv[0]
-        dv = f32(1.0)
-        if not np.isnan(clip_vf):  # old_values + clamp(values - old_values, -clip_vf, clip_vf)
-            c = f32(clip_vf)
-            diff = v - old_values[i]
-            if diff > c or diff < -c:
-                dv = f32(0.0)
-            v = old_values[i] + min(max(diff, -c), c)
-        err = v - returns[i]
-        vl += err * err
-        d_v[0] = f32(vf_coef) * f32(2.0) * err * dv / f32(M)
-        g_bv[0] += d_v[0]
-        _head_backward(h, wv, d_v, g_wv, dzv[i], act_v)
-    entropy = 0.0  # the same for every sample: sum_j 0.5 + log(sqrt(2 pi)) + log(scale_j)
-    for j in range(A):
-        entropy += 0.5 + log_sqrt_2pi + log_scale[j]
-        g_log_std[j] = dls[j] - ent_coef
-    stats[0], stats[1], stats[2] = -pg / M, vl / M, -entropy
-    stats[3], stats[4] = clipped / M, kl / M
-    stats[5] = stats[0] + ent_coef * stats[2] + vf_coef * stats[1]
-
-
-@njit(cache=True, fastmath={"contract", "reassoc"}, error_model="numpy")
-def _head_backward(h, w, d_out, g_w, dz, act):  # pragma: no cover - compiled
-    """One sample through a head backwards: W.grad += d_out h^T, dz = (W^T d_out) * act'(h)."""
-    for k in range(h.size):
-        dz[k] = 0.0
-    for j in range(d_out.size):
-        d = d_out[j]
-        for k in range(h.size):
-            g_w[j, k] += d * h[k]
-            dz[k] += d * w[j, k]
-    if act == 1:
-        for k in range(h.size):
-            dz[k] *= np.float32(1.0) - h[k] * h[k]
-    elif act == 2:
-        for k in range(h.size):
-            if not h[k] > np.float32(0.0):
-                dz[k] = 0.0
+#: the kernels' code of each activation module (None: no hidden layer)
+_ACT = {None: uk.IDENTITY, nn.Tanh: uk.TANH, nn.ReLU: uk.RELU}
 
 
 def _mlp_layers(seq: nn.Sequential) -> tuple[list[nn.Linear], set[type[nn.Module]]] | None:
@@ -256,62 +98,66 @@ def supported(policy: nn.Module) -> bool:
 
 class _Net:
     """The hidden layers of one MLP of the policy, with their forward and backward passes
-    (the head is in :func:`_heads_and_loss`)."""
+    (the head is in :func:`~train.learners.sb3.update_kernels.heads_and_loss`), on float32 numpy
+    views: the products through numpy's BLAS (``np.matmul``), the rest compiled."""
 
     def __init__(self, hidden: list[nn.Linear], head: nn.Linear, activation: type[nn.Module] | None):
         self.layers, self.head = hidden, head
         self.act = _ACT[activation if hidden else None]
-        self._buf: dict[int, tuple[list[th.Tensor], list[th.Tensor]]] = {}
+        self._buf: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
 
-    def buffers(self, m: int) -> tuple[list[th.Tensor], list[th.Tensor]]:
+    def bind(self) -> None:
+        """numpy views of the hidden layers' weights, biases and gradients (taken once per update:
+        the optimizer and the passes change them in place)."""
+        self.w = [lin.weight.detach().numpy() for lin in self.layers]
+        self.b = [lin.bias.detach().numpy() for lin in self.layers]
+        self.g_w = [lin.weight.grad.numpy() for lin in self.layers]
+        self.g_b = [lin.bias.grad.numpy() for lin in self.layers]
+
+    def buffers(self, m: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """(output, gradient of the pre-activation) of each layer for minibatches of ``m`` samples."""
         if m not in self._buf:
-            self._buf[m] = ([th.empty(m, lin.out_features) for lin in self.layers],
-                            [th.empty(m, lin.out_features) for lin in self.layers])
+            self._buf[m] = ([np.empty((m, lin.out_features), np.float32) for lin in self.layers],
+                            [np.empty((m, lin.out_features), np.float32) for lin in self.layers])
         return self._buf[m]
 
-    def forward(self, x: th.Tensor) -> list[th.Tensor]:
+    def forward(self, x: np.ndarray) -> list[np.ndarray]:
         """The input of every hidden layer, then the last one's output (the head's input)."""
-        outs, _ = self.buffers(x.shape[0])
+        outs = self.buffers(x.shape[0])[0]
         h, ins = x, []
-        for k, lin in enumerate(self.layers):
+        for k in range(len(self.layers)):
             ins.append(h)
-            h = th.addmm(lin.bias, h, lin.weight.t(), out=outs[k])
-            if self.act == _ACT[nn.Tanh]:
-                tanh_(h)
-            else:
-                h.relu_()
+            h = np.matmul(h, self.w[k].T, out=outs[k])
+            uk.bias_act(h, self.b[k], self.act)
         return [*ins, h]
 
-    def head_args(self, x: th.Tensor) -> tuple[np.ndarray, ...]:
-        """This net's tuple of :func:`_heads_and_loss` for the minibatch input ``x`` (the head's
-        input: the last layer's output buffer, or ``x`` without hidden layers; weights, gradients)."""
+    def head_args(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        """This net's tuple of :func:`~train.learners.sb3.update_kernels.heads_and_loss` for the
+        minibatch input ``x`` (the head's input: the last layer's output buffer, or ``x`` without
+        hidden layers; weights, gradients)."""
         head, m = self.head, x.shape[0]
         if self.layers:
             outs, grads = self.buffers(m)
-            h, dz = outs[-1].numpy(), grads[-1].numpy()
+            h, dz = outs[-1], grads[-1]
         else:
-            h, dz = x.numpy(), np.empty((m, head.in_features), np.float32)
+            h, dz = x, np.empty((m, head.in_features), np.float32)
         return (h, head.weight.detach().numpy(), head.bias.detach().numpy(), dz,
                 head.weight.grad.numpy(), head.bias.grad.numpy(), self.act)
 
-    def backward(self, ins: list[th.Tensor]) -> None:
+    def backward(self, ins: list[np.ndarray]) -> None:
         """Writes each hidden layer's weight and bias gradient into ``.grad``, from the gradient of
-        the last one's pre-activation that :func:`_heads_and_loss` wrote."""
+        the last one's pre-activation that :func:`~train.learners.sb3.update_kernels.heads_and_loss`
+        wrote."""
         if not self.layers:
             return
-        grads = self.buffers(ins[0].shape[0])[1]
-        for k in range(len(self.layers) - 1, -1, -1):
-            lin, dz = self.layers[k], grads[k]
-            th.mm(dz.t(), ins[k], out=lin.weight.grad)
-            th.sum(dz, 0, out=lin.bias.grad)
-            if k:
-                dh = grads[k - 1]
-                th.mm(dz, lin.weight, out=dh)
-                if self.act == _ACT[nn.Tanh]:  # d tanh = 1 - tanh^2, from the layer's output
-                    _tanh_backward(dh, ins[k], grad_input=dh)
-                else:
-                    _threshold_backward(dh, ins[k], 0.0, grad_input=dh)
+        outs, grads = self.buffers(ins[0].shape[0])
+        top = len(self.layers) - 1
+        uk.act_backward(grads[top], outs[top], uk.IDENTITY, self.g_b[top])  # its bias gradient
+        for k in range(top, -1, -1):
+            np.matmul(grads[k].T, ins[k], out=self.g_w[k])
+            if k:  # the layer below: d loss / d its output, times its activation's derivative
+                np.matmul(grads[k], self.w[k], out=grads[k - 1])
+                uk.act_backward(grads[k - 1], outs[k - 1], self.act, self.g_b[k - 1])
 
 
 class MlpUpdate:
@@ -332,6 +178,9 @@ class MlpUpdate:
         #: the actor's input: the first ``actor_cols`` observation entries (CTDE) or all (None)
         self.actor_cols = ext.stop if isinstance(ext, SliceExtractor) else None
         self.params = list(policy.parameters())
+        self._flat: th.Tensor | None = None
+        #: numpy's BLAS (the products), run on torch's number of threads during an update
+        self._blas = ThreadpoolController().select(user_api="blas")
 
     def _rollout(self, rb) -> dict[str, th.Tensor]:
         """The rollout buffer's arrays as (N, ...) float32 tensors, in SB3's flattened order."""
@@ -350,22 +199,33 @@ class MlpUpdate:
 
     def _minibatches(self, epoch_data: dict[str, th.Tensor], batch_size: int) -> list[tuple]:
         """Per minibatch of the epoch buffers (the same slices every epoch): the actor's and the
-        critic's input and :func:`_heads_and_loss`'s arguments, built once per update."""
+        critic's input and the heads' kernel's arguments, built once per update."""
         n, out = epoch_data["observations"].shape[0], []
         for s in range(0, n, batch_size):
             mb = {k: v[s:s + batch_size] for k, v in epoch_data.items()}
-            x = mb["observations"]
+            x = mb["observations"].numpy()
             x_pi = x if self.actor_cols is None else x[:, :self.actor_cols]
             batch = tuple(mb[k].numpy() for k in ("actions", "log_probs", "advantages", "returns", "values"))
             out.append((x_pi, x, self.actor.head_args(x_pi), self.critic.head_args(x), batch))
         return out
 
+    def _flat_grads(self) -> np.ndarray:
+        """Every parameter's ``.grad`` as a view of one flat buffer (made once; again after SB3's
+        ``zero_grad`` set them to None), which the passes overwrite whole each minibatch."""
+        flat = self._flat
+        if flat is None or any(p.grad is None or p.grad.untyped_storage().data_ptr() != flat.data_ptr()
+                               for p in self.params):
+            flat = self._flat = th.zeros(sum(p.numel() for p in self.params))
+            offset = 0
+            for p in self.params:
+                p.grad = flat[offset:offset + p.numel()].view_as(p)
+                offset += p.numel()
+        return flat.numpy()
+
     def _clip_grad_norm(self, max_norm: float) -> None:
-        """``th.nn.utils.clip_grad_norm_(params, max_norm)``: the same operations as its foreach
-        path on one device and dtype (so the same numbers), without its per-call grouping."""
-        grads = self.grads
-        total = th.linalg.vector_norm(th.stack(th._foreach_norm(grads, 2.0)), 2.0)
-        th._foreach_mul_(grads, th.clamp(max_norm / (total + 1e-6), max=1.0))
+        """``th.nn.utils.clip_grad_norm_(params, max_norm)`` in one compiled pass over the flat
+        gradient (the same scaling; the norm summed in another order, in float64)."""
+        uk.clip_by_norm(self._flat_np, max_norm)
 
     def _adam_step(self) -> Callable[[], None]:
         """The policy optimizer's ``step``, or, for a fused Adam whose state exists (after its
@@ -401,15 +261,20 @@ class MlpUpdate:
     def run(self, rb, n_epochs: int, batch_size: int, coefs: np.ndarray, max_grad_norm: float,
             target_kl: float | None) -> tuple[dict[str, list[float]], int]:
         """All epochs of one update on the rollout buffer ``rb``. ``coefs`` as
-        :func:`_heads_and_loss` takes them. Returns the per-minibatch statistics (``approx_kl`` of
-        the last epoch only, as SB3 logs it) and the number of epochs started."""
+        :func:`~train.learners.sb3.update_kernels.heads_and_loss` takes them. Returns the
+        per-minibatch statistics (``approx_kl`` of the last epoch only, as SB3 logs it) and the
+        number of epochs started."""
+        with self._blas.limit(limits=th.get_num_threads()):
+            return self._run(rb, n_epochs, batch_size, coefs, max_grad_norm, target_kl)
+
+    def _run(self, rb, n_epochs: int, batch_size: int, coefs: np.ndarray, max_grad_norm: float,
+             target_kl: float | None) -> tuple[dict[str, list[float]], int]:
         policy, optimizer = self.policy, self.policy.optimizer
         data = self._rollout(rb)
         n = data["observations"].shape[0]
-        for p in self.params:  # gradients written in place (SB3's zero_grad would set None)
-            if p.grad is None:
-                p.grad = th.zeros_like(p)
-        self.grads = [p.grad for p in self.params]
+        self._flat_np = self._flat_grads()  # gradients written in place (SB3's zero_grad would set None)
+        self.actor.bind()
+        self.critic.bind()
         epoch_data = {k: th.empty_like(v) for k, v in data.items()}
         minibatches = self._minibatches(epoch_data, batch_size)
         step = self._adam_step() if optimizer.state else None
@@ -428,7 +293,7 @@ class MlpUpdate:
                 for x_pi, x, actor_args, critic_args, batch in minibatches:
                     pi_ins = self.actor.forward(x_pi)
                     vf_ins = self.critic.forward(x)
-                    _heads_and_loss(actor_args, critic_args, batch, log_std, g_log_std, coefs, stats[done])
+                    uk.heads_and_loss(actor_args, critic_args, batch, log_std, g_log_std, coefs, stats[done])
                     done += 1
                     if target_kl is not None and stats[done - 1, 4] > 1.5 * target_kl:
                         stop = True
