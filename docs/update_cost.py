@@ -10,7 +10,7 @@ Prints one JSON object:
 - ``paths.<sb3|fast>.ms_per_update``: median [min, max] wall time of an update, and its CPU time
   (this thread's, which other processes on a shared machine disturb less); the env-steps/s the
   updates alone allow; the effective GFLOP/s (the matrix products' flops, forward + backward
-  counted as 3x the forward pass, over the wall time);
+  counted as 3x the forward pass, over the wall time, and over the CPU time);
 - ``paths.<path>.phases``: the share of each phase (separate timed runs with every phase's
   functions wrapped in timers; exclusive times on the thread's CPU clock with one torch thread,
   on the wall clock otherwise): SB3's minibatch sampling (``RolloutBuffer.get``), the MLPs'
@@ -21,8 +21,9 @@ Prints one JSON object:
 - ``bare_gemm``: the same matrix products (every forward and backward product of one minibatch,
   the input gradient of the first layers left out as both paths skip it) as bare float32 GEMMs
   on hot data, and one 1024x128x128 product, with torch's BLAS (``torch.mm``: SB3's path) and
-  numpy's (``np.matmul``: the fast path's): the rate each library allows for these shapes, the
-  reference of the ``fraction_of_bare_gemm`` of the path that uses it.
+  numpy's (``np.matmul``: the fast path's), the two in turn, on the thread's CPU clock with one
+  torch thread: the rate each library allows for these shapes, the reference of the
+  ``fraction_of_bare_gemm`` of the path that uses it.
 
 Used by docs/performance.md::
 
@@ -137,10 +138,11 @@ def _matmul_shapes(dims_pi: list[int], dims_vf: list[int], m: int) -> list[tuple
     return out
 
 
-def _bare_gemm(shapes: list[tuple[int, int, int]], reps: int) -> dict[str, float]:
+def _bare_gemm(shapes: list[tuple[int, int, int]], reps: int, clock: Callable[[], float]) -> dict[str, Any]:
     """The rate of the update's products as bare GEMMs on hot data, with torch's BLAS (``torch.mm``,
     MKL in torch's wheels) and numpy's (``np.matmul``, OpenBLAS in numpy's wheels; on torch's number
-    of threads, as the fast path runs it), and of one 1024x128x128 product with each."""
+    of threads, as the fast path runs it), and of one 1024x128x128 product with each: the least
+    time of ``reps`` rounds on ``clock``, the two libraries in turn in each round."""
     import torch as th
     from threadpoolctl import ThreadpoolController
     mats = [(th.randn(a, b), th.randn(b, c), th.empty(a, c)) for a, b, c in shapes]
@@ -150,23 +152,26 @@ def _bare_gemm(shapes: list[tuple[int, int, int]], reps: int) -> dict[str, float
     runs = {"torch": (lambda: [th.mm(a, b, out=c) for a, b, c in mats], lambda: th.mm(x, w, out=o)),
             "numpy": (lambda: [np.matmul(a, b, out=c) for a, b, c in mats_np],
                       lambda: np.matmul(x.numpy(), w.numpy(), out=o.numpy()))}
-    out = {}
+    best = {lib: [np.inf, np.inf] for lib in runs}
     with ThreadpoolController().select(user_api="blas").limit(limits=th.get_num_threads()):
-        for lib, (run, square_run) in runs.items():
+        for run, square_run in runs.values():
             for _ in range(5):
                 run()
-            best = square = np.inf
-            for _ in range(reps):
-                t0 = time.perf_counter()
+                square_run()
+        for _ in range(reps):
+            for lib, (run, square_run) in runs.items():
+                t0 = clock()
                 for _ in range(10):
                     run()
-                best = min(best, (time.perf_counter() - t0) / 10)
-                t0 = time.perf_counter()
+                best[lib][0] = min(best[lib][0], (clock() - t0) / 10)
+                t0 = clock()
                 for _ in range(100):
                     square_run()
-                square = min(square, (time.perf_counter() - t0) / 100)
-            out[lib] = {"update_shapes_gflop_per_s": flop / best / 1e9, "update_shapes_ms_per_minibatch": 1e3 * best,
-                        "square_1024x128x128_gflop_per_s": 2 * 1024 * 128 * 128 / square / 1e9}
+                best[lib][1] = min(best[lib][1], (clock() - t0) / 100)
+    out: dict[str, Any] = {lib: {"update_shapes_gflop_per_s": flop / t / 1e9, "update_shapes_ms_per_minibatch": 1e3 * t,
+                                 "square_1024x128x128_gflop_per_s": 2 * 1024 * 128 * 128 / sq / 1e9}
+                           for lib, (t, sq) in best.items()}
+    out["numpy_over_torch"] = out["numpy"]["update_shapes_gflop_per_s"] / out["torch"]["update_shapes_gflop_per_s"]
     return out
 
 
@@ -233,7 +238,7 @@ def main() -> None:
     vf_dims = [venv0.observation_space.shape[0], *tc.net_arch, 1]
     fwd_macs = sum(i * o for dims in (pi_dims, vf_dims) for i, o in zip(dims, dims[1:]))
     flop_per_sample = 3 * 2 * fwd_macs * tc.n_epochs  # forward + backward (2x), per sample and epoch
-    bare = _bare_gemm(_matmul_shapes(pi_dims, vf_dims, tc.batch_size(spe)), reps=5)
+    bare = _bare_gemm(_matmul_shapes(pi_dims, vf_dims, tc.batch_size(spe)), reps=9, clock=clock)
     out: dict[str, Any] = {"machine": machine_info(), "mode": a.mode, "threads": a.threads,
                            "samples_per_update": samples, "env_steps_per_update": samples // spe,
                            "matmul_flop_per_sample": flop_per_sample,
@@ -241,6 +246,7 @@ def main() -> None:
     for path, t in times.items():
         wall = float(np.median(t["wall"]))
         gflops = flop_per_sample * samples / wall / 1e9
+        cpu_gflops = flop_per_sample * samples / float(np.median(t["cpu"])) / 1e9
         total = sum(phases[path].seconds.values())
         timed_total = phased_s[path]
         shares = {name: s / timed_total for name, s in sorted(phases[path].seconds.items(), key=lambda x: -x[1])}
@@ -250,7 +256,9 @@ def main() -> None:
             "ms_per_update": {k: 1e3 * v for k, v in _summary(t["wall"]).items()},
             "cpu_ms_per_update": {k: 1e3 * v for k, v in _summary(t["cpu"]).items()},
             "update_bound_env_steps_per_s": samples // spe / wall, "effective_gflop_per_s": gflops,
-            "fraction_of_bare_gemm": gflops / bare["torch" if path == "sb3" else "numpy"]["update_shapes_gflop_per_s"],
+            "effective_gflop_per_cpu_s": cpu_gflops,  # what the fraction compares, with one thread
+            "fraction_of_bare_gemm": (cpu_gflops if cpu_clock else gflops)
+            / bare["torch" if path == "sb3" else "numpy"]["update_shapes_gflop_per_s"],
             "phases": {k: round(v, 4) for k, v in shares.items()}}
     out["fast_vs_sb3"] = {
         "wall_ratio_of_medians": out["paths"]["sb3"]["ms_per_update"]["median"]
