@@ -9,8 +9,8 @@ policy's own optimizer. The numbers are SB3's up to float32 rounding
 (``tests/test_fast_update.py``). What it does differently, each measured with
 ``python docs/update_cost.py``:
 
-- the matrix products through numpy's BLAS (``np.matmul``; OpenBLAS in numpy's wheels, 1.2-1.6x
-  torch's MKL on these shapes on an AMD EPYC), with torch's number of threads (threadpoolctl);
+- the matrix products through numpy's BLAS (``np.matmul``; OpenBLAS in numpy's wheels, faster
+  than torch's MKL on these shapes on an AMD EPYC), with torch's number of threads (threadpoolctl);
 - tanh: a rational approximation (Eigen's ``ptanh_float``: at most 5 float32 ulp from the exact
   value, below the rounding of the 128-term sums it is applied to) in one numba pass with the
   bias, where torch's correctly rounded Sleef tanh cost about as much as a 1024x128x128 product;
@@ -24,6 +24,7 @@ policy's own optimizer. The numbers are SB3's up to float32 rounding
   outputs written into buffers kept from update to update.
 
 The compiled passes are in :mod:`train.learners.sb3.update_kernels`.
+
 Anything else (other extractors, distributions, recurrent policies, SDE) is not
 :func:`supported` and runs SB3's own ``train``.
 """
