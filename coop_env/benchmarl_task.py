@@ -69,7 +69,7 @@ from benchmarl.experiment.callback import Callback
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
-from .config import DEFAULTS, make_config
+from .config import DEFAULTS, EnvConfig, make_config
 from .layout import agent_names
 from .torchrl_env import EPISODE, EPISODE_KEYS, GROUP, CoopPushTorchRLEnv
 from .trajectories import TASKS
@@ -134,14 +134,15 @@ class CoopPushClass(TaskClass):
         self.task = _task_name(name)
         super().__init__(name, _task_config(self.task, config))
 
-    def _env_config(self):
+    def env_config(self) -> EnvConfig:
+        """The task's environment configuration (``make_config`` of its task and config keywords)."""
         return make_config(task=self.task, **{k: v for k, v in self.config.items() if k != GLOBAL_STATE})
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device: Any) -> Callable[[], EnvBase]:
         if not continuous_actions:
             raise ValueError("coop_push tasks have continuous actions only (continuous_actions=False given)")
-        cfg = self._env_config()
+        cfg = self.env_config()
         return lambda: CoopPushTorchRLEnv(num_envs=num_envs, device=device, seed=seed, config=cfg)
 
     def supports_continuous_actions(self) -> bool:
@@ -154,10 +155,10 @@ class CoopPushClass(TaskClass):
         return False
 
     def max_steps(self, env: EnvBase) -> int:
-        return self._env_config().max_cycles
+        return self.env_config().max_cycles
 
     def group_map(self, env: EnvBase) -> dict[str, list[str]]:
-        return {GROUP: agent_names(self._env_config().n_fingers)}
+        return {GROUP: agent_names(self.env_config().n_fingers)}
 
     # BenchMARL wants the specs without the batch dimension (the agent dimension stays)
     def observation_spec(self, env: EnvBase) -> Composite:
@@ -275,13 +276,21 @@ class BenchMARLPolicy:
     def from_checkpoint(cls, checkpoint_file: str | Path) -> BenchMARLPolicy:
         """The policy of a BenchMARL checkpoint (``<experiment folder>/checkpoints/checkpoint_<frames>.pt``),
         through BenchMARL's ``Experiment.reload_from_file``: it unpickles the experiment's
-        ``config.pkl``, so load only trusted checkpoints."""
+        ``config.pkl``, so load only trusted checkpoints. The experiment folder is left as it is (the
+        reloaded experiment's ``config.pkl`` and logs go to a temporary folder, no logger, no json);
+        BenchMARL's "Reloaded experiment" line goes to stderr."""
+        import contextlib
+        import tempfile
+
         from benchmarl.experiment import Experiment
 
         path = Path(checkpoint_file)
         if not path.is_file():
             raise ValueError(f"checkpoint_file must be a BenchMARL checkpoint file, got {str(path)!r}")
-        return cls(Experiment.reload_from_file(str(path.resolve())))
+        with tempfile.TemporaryDirectory(prefix="coop-push-benchmarl-") as tmp, \
+                contextlib.redirect_stdout(sys.stderr):
+            return cls(Experiment.reload_from_file(str(path.resolve()), experiment_patch={
+                "save_folder": tmp, "loggers": [], "create_json": False}))
 
     def reset(self, env_ids: Any = None) -> None:
         pass

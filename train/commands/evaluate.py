@@ -20,7 +20,7 @@ from train.evaluation.splits import SPLITS, split_options
 from train.evaluation.statistics import aggregate, generalisation_gap
 from train.learners.frameworks import policy_source
 from train.reports.tables import format_gap_table, format_table
-from train.runs.checkpoint import read_meta
+from train.runs.run_dir import read_run
 
 __all__ = ["add_arguments", "run"]
 
@@ -37,8 +37,8 @@ def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", nargs="+", default=["baseline"],
-                        help="baseline, pd-lp, oracle, qp, or a training run directory (several "
-                             "allowed)")
+                        help="baseline, pd-lp, oracle, qp, a training run directory or a BenchMARL "
+                             "experiment folder (several allowed)")
     parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
     add_env_arguments(parser)
@@ -53,7 +53,7 @@ def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
     """The env config: the defaults changed by the env flags given; when a run directory is
     evaluated, that run's own config with only the flags given changed."""
     runs = [p for p in policies if p not in POLICY_NAMES]
-    base = dict(read_meta(runs[0])["env_config"]) if runs else None
+    base = dict(read_run(runs[0]).meta["env_config"]) if runs else None
     return env_config_from_args(args, base=base)
 
 

@@ -1,7 +1,10 @@
 """The learned methods, one table: each method's one name and what follows from it.
 
-A method is ``MODE[-wrench][-residual]`` for Stable-Baselines3 (``coop-push train``) and
-``rllib-MODE`` for RLlib (``coop-push rllib``), or a registered variant of one of them that fixes
+A method is ``MODE[-wrench][-residual]`` for Stable-Baselines3 (``coop-push train``),
+``rllib-MODE`` for RLlib (``coop-push rllib``) and ``benchmarl-ALGORITHM`` for a BenchMARL experiment
+(trained by BenchMARL's own command line, read by ``coop-push compare`` and ``evaluate``; ALGORITHM is
+BenchMARL's name, e.g. ``benchmarl-coop_mappo`` for the shipped MAPPO recipe, ``benchmarl-mappo`` for
+BenchMARL's own MAPPO), or a registered variant of one of them that fixes
 more settings under a name of its own (:func:`register_method`, e.g. ``centralized-wide``: the
 centralized method with larger networks). The name is the same everywhere: the command-line flags
 that select it (:attr:`Method.flags`, or ``--method NAME``), the run directories (:func:`run_name`:
@@ -14,7 +17,8 @@ one, else ``MODE[-wrench][-residual]``), so every run, also one written before t
 the same way.
 
 :data:`FRAMEWORKS` tells the learners apart by the ``framework`` stored in ``config.json``: the
-command that trains (and resumes) its runs and its settings class. :data:`METHODS` is keyed by name
+command that trains (and resumes) its runs (none for BenchMARL: its methods are its algorithms,
+not listed in :data:`METHODS`) and its settings class. :data:`METHODS` is keyed by name
 (a :class:`coop_env.registry.Registry`: reading it loads the installed plugins, ``coop_env.plugins``).
 """
 
@@ -28,7 +32,7 @@ from typing import Any
 
 from coop_env.config import DEFAULT_REWARD_WEIGHTS
 from coop_env.registry import Registry
-from train.config.settings import ACTIONS, PPOSettings, RLlibConfig, TrainConfig, stored_framework
+from train.config.settings import ACTIONS, BenchMARLSettings, PPOSettings, RLlibConfig, TrainConfig, stored_framework
 
 __all__ = ["Framework", "FRAMEWORKS", "Method", "METHODS", "register_method", "method", "method_of",
            "framework_of", "run_name"]
@@ -39,14 +43,15 @@ class Framework:
     """A learner, as ``config.json["training"]["framework"]`` names it."""
 
     name: str
-    command: str  # the coop-push command that trains and resumes its runs
-    settings: type[PPOSettings]
+    command: str | None  # the coop-push command that trains and resumes its runs (None: trained elsewhere)
+    settings: type[PPOSettings] | type[BenchMARLSettings]
     prefix: str  # of its method names
 
 
 FRAMEWORKS: dict[str, Framework] = {
     "sb3": Framework("sb3", "train", TrainConfig, ""),
     "rllib": Framework("rllib", "rllib", RLlibConfig, "rllib-"),
+    "benchmarl": Framework("benchmarl", None, BenchMARLSettings, "benchmarl-"),
 }
 
 #: settings a method cannot fix: its own fields (mode, action, residual) and what each run sets
@@ -132,8 +137,8 @@ class Method:
         return out
 
     @property
-    def command(self) -> str:
-        """The ``coop-push`` command that trains it."""
+    def command(self) -> str | None:
+        """The ``coop-push`` command that trains it (``None``: trained outside coop-push)."""
         return FRAMEWORKS[self.framework].command
 
     @property
@@ -208,6 +213,8 @@ def method_of(training: dict[str, Any] | PPOSettings) -> Method:
     if action not in ACTIONS:
         raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
     fw = framework_of(training)
+    if FRAMEWORKS[fw].command is None:  # trained outside coop-push: its methods are its algorithms
+        return Method(fw, get("mode"))
     variants = [m for m in METHODS.values() if m.settings and m.matches(fw, get)]
     if variants:
         return max(variants, key=lambda m: len(m.settings))

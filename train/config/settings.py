@@ -33,7 +33,8 @@ from typing import Any, ClassVar
 
 from train.config.seeds import TRAIN_SEED_LIMIT
 
-__all__ = ["PPOSettings", "TrainConfig", "RLlibConfig", "RECIPES", "LEGACY", "ACTIONS", "ACTIVATIONS", "CRITIC_STATES",
+__all__ = ["PPOSettings", "TrainConfig", "RLlibConfig", "BenchMARLSettings", "RECIPES",
+           "LEGACY", "ACTIONS", "ACTIVATIONS", "CRITIC_STATES",
            "DEFAULT_RESIDUAL_SCALE", "stored_framework"]
 
 #: what an SB3 policy outputs: finger actions, or (centralized only) the object wrench split by the LP
@@ -348,6 +349,62 @@ class RLlibConfig(PPOSettings):
     def _old_run_defaults(cls) -> dict[str, Any]:
         # runs written before these keys existed: RLlib's own env runner, one env each
         return {"env_runner": "rllib", "num_envs_per_env_runner": 1}
+
+
+@dataclass
+class BenchMARLSettings:
+    """What a BenchMARL experiment folder records of its training, as a run's ``training`` entry
+    (:mod:`train.runs.benchmarl` reads it from the experiment's ``config.pkl``). BenchMARL trains these
+    runs from its own command line (or ``coop_env.benchmarl_task.make_experiment``), not coop-push:
+    no flags, and its methods are BenchMARL's algorithms, ``benchmarl-ALGORITHM``, not listed in the
+    method table."""
+
+    #: any algorithm of BenchMARL's registry (no fixed list)
+    MODES: ClassVar[tuple[str, ...]] = ()
+    framework: ClassVar[str] = "benchmarl"
+
+    mode: str = "coop_mappo"
+    """the BenchMARL algorithm, its name in BenchMARL's algorithm registry (algorithm=NAME on its
+    command line; coop_mappo and coop_ippo are the shipped recipe)"""
+    seed: int = 0
+    """the experiment's seed"""
+    timesteps: int = 0
+    """the frame budget (BenchMARL's max_n_frames; a frame is one step of one environment)"""
+    eval_episodes: int = 0
+    """episodes of each of BenchMARL's periodic evaluations (experiment.evaluation_episodes)"""
+    algorithm_config: dict[str, Any] = field(default_factory=dict)
+    """BenchMARL's algorithm config, field by field"""
+    experiment_config: dict[str, Any] = field(default_factory=dict)
+    """BenchMARL's experiment config, field by field"""
+    model_config: dict[str, Any] = field(default_factory=dict)
+    """the actor's model config"""
+    critic_model_config: dict[str, Any] = field(default_factory=dict)
+    """the critic's model config"""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mode, str) or not self.mode.isidentifier():
+            raise ValueError(f"mode must be the name of a BenchMARL algorithm (e.g. 'coop_mappo'), got {self.mode!r}")
+        if not _is_int(self.seed):
+            raise ValueError(f"seed must be an int, got {self.seed!r}")
+        _check_ints(self, ("timesteps", "eval_episodes"), 0)
+        for name in ("algorithm_config", "experiment_config", "model_config", "critic_model_config"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name} must be a dict, got {type(getattr(self, name)).__name__}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``training`` entry of the run, with the ``framework``."""
+        return {"framework": self.framework, **dataclasses.asdict(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> BenchMARLSettings:
+        """:meth:`to_dict`'s output read back; another framework's entry or unknown keys: ``ValueError``."""
+        if stored_framework(d) != cls.framework:
+            raise ValueError(f"these are {stored_framework(d)!r} training settings, expected {cls.framework!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names - {"framework"})
+        if unknown:
+            raise ValueError(f"unknown training configuration keys {unknown}; allowed keys are {sorted(names)}")
+        return cls(**{k: v for k, v in d.items() if k != "framework"})
 
 
 def stored_framework(training: dict[str, Any]) -> str:

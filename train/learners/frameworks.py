@@ -2,9 +2,9 @@
 
 ``config.json["training"]["framework"]`` (:func:`train.config.methods.framework_of`) picks the
 entry of :data:`LEARNERS`; :func:`load_policy` loads any run directory (SB3 or RLlib, also one
-written by an earlier version) as a batched policy, and :func:`policy_source` turns what a user
-names on the command line (an analytic policy or a run directory) into something the evaluation
-protocol runs.
+written by an earlier version) or BenchMARL experiment folder as a batched policy, and
+:func:`policy_source` turns what a user names on the command line (an analytic policy or a run) into
+something the evaluation protocol runs.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 
 from baselines.policy import POLICY_NAMES
 from coop_env import CoopPushCore, EnvConfig
+from train.learners.benchmarl import loading as benchmarl_loading
 from train.learners.rllib import loading as rllib_loading
 from train.learners.rllib import training as rllib_training
 from train.learners.sb3 import checkpoint as sb3_checkpoint
@@ -30,7 +31,8 @@ __all__ = ["Learner", "LEARNERS", "load_policy", "policy_source"]
 class Learner:
     """A framework's code: ``train(env_cfg, settings, out, resume=, verbose=, name=, on_checkpoint=)``,
     ``load_policy(run, config, num_envs, core=, base_policy=, ignore_reward=)`` and the checkpoint
-    files linked into the run directory for that framework's users."""
+    files linked into the run directory for that framework's users. BenchMARL's ``train`` raises
+    ``ValueError``: BenchMARL trains its runs itself."""
 
     train: Callable[..., dict[str, Any]]
     load_policy: Callable[..., Any]
@@ -40,6 +42,7 @@ class Learner:
 LEARNERS: dict[str, Learner] = {
     "sb3": Learner(sb3_training.train, sb3_loading.load_policy, sb3_checkpoint.TOP_LEVEL),
     "rllib": Learner(rllib_training.train, rllib_loading.load_policy),
+    "benchmarl": Learner(benchmarl_loading.train, benchmarl_loading.load_policy),
 }
 
 
@@ -67,7 +70,8 @@ def policy_source(spec: str | Path, ignore_reward: bool = False) -> Any:
     if s in POLICY_NAMES:
         return s
     if not Path(s).is_dir():
-        raise ValueError(f"policy must be one of {POLICY_NAMES} or a training run directory, got {s!r}")
+        raise ValueError(f"policy must be one of {POLICY_NAMES}, a training run directory or a BenchMARL "
+                         f"experiment folder, got {s!r}")
 
     def factory(cfg: EnvConfig, n: int, core: CoopPushCore) -> Any:
         return load_policy(s, cfg, n, core=core, ignore_reward=ignore_reward)

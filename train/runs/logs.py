@@ -4,7 +4,8 @@
 (``env_steps``, ``sb3_timesteps``, ``wall_clock_s``, ``train_wall_s`` and the metrics of
 :mod:`train.evaluation.protocol`); ``progress.csv`` (RLlib runs): one row per iteration;
 ``evaluations.npz``: the periodic evaluations in the layout of SB3's ``EvalCallback``
-(``timesteps``, ``results``, ``ep_lengths``).
+(``timesteps``, ``results``, ``ep_lengths``). A BenchMARL experiment's evaluations are read in the
+form of ``eval_log.csv`` (:mod:`train.runs.benchmarl`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from train.runs.benchmarl import CONFIG_PKL, read_benchmarl_eval_log
 
 __all__ = ["EVAL_LOG", "PROGRESS", "EVALUATIONS", "append_csv_row", "read_eval_log", "append_evaluations"]
 
@@ -35,10 +38,12 @@ def append_csv_row(path: str | Path, row: dict[str, Any]) -> None:
 
 def read_eval_log(run_dir: str | Path) -> list[dict[str, float]]:
     """The rows of a run's ``eval_log.csv`` as numbers, by environment step (a resumed run may
-    repeat a step: its last row is kept); ``[]`` without a log."""
+    repeat a step: its last row is kept); ``[]`` without a log. For a BenchMARL experiment folder:
+    its periodic evaluations in the same form (:func:`train.runs.benchmarl.read_benchmarl_eval_log`:
+    ``env_steps``, ``wall_clock_s`` and the metrics)."""
     p = Path(run_dir) / EVAL_LOG
     if not p.is_file():
-        return []
+        return read_benchmarl_eval_log(Path(run_dir)) if (Path(run_dir) / CONFIG_PKL).is_file() else []
     with open(p, newline="") as f:
         rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
     by_step = {int(r["env_steps"]): r for r in rows}

@@ -11,6 +11,9 @@ Both learners write the same layout (``coop-push train``, ``coop-push rllib``):
 - the logs (:mod:`train.runs.logs`): ``eval_log.csv`` and ``evaluations.npz`` (SB3),
   ``progress.csv`` (RLlib); SB3 also writes TensorBoard files under ``tb/``.
 
+A BenchMARL experiment folder is read as a run too (:mod:`train.runs.benchmarl`), with the same
+metadata (``framework`` ``benchmarl``).
+
 :func:`read_run` reads any run, also one written by an earlier version (no ``framework``: an SB3
 run; no checkpoint pointer: the files at the top level), into a :class:`Run` that knows its
 framework, method, settings and last whole checkpoint.
@@ -31,6 +34,7 @@ import coop_env
 from coop_env import EnvConfig, make_config
 from train.config.methods import FRAMEWORKS, Method, framework_of, method_of, run_name
 from train.config.settings import PPOSettings
+from train.runs.benchmarl import CHECKPOINTS, CONFIG_PKL, experiment_folder, experiment_meta
 from train.runs.checkpoint import is_run_dir, latest
 
 __all__ = ["Run", "read_run", "resume_run", "new_meta", "versions", "config_diff", "check_env_config",
@@ -46,7 +50,7 @@ class Run:
 
     path: Path
     meta: dict[str, Any]
-    checkpoint: Path  # the directory holding the checkpoint's files
+    checkpoint: Path  # the directory holding the checkpoint's files (BenchMARL: the checkpoint file)
 
     @property
     def framework(self) -> str:
@@ -76,7 +80,19 @@ class Run:
 
 
 def read_run(path: str | Path) -> Run:
-    """The run in ``path`` at its last whole checkpoint; ``ValueError`` if it is none."""
+    """The run in ``path`` at its last whole checkpoint: a run directory of ``coop-push train`` or
+    ``coop-push rllib`` (its ``config.json``), or a BenchMARL experiment folder, or a folder holding
+    exactly one (:mod:`train.runs.benchmarl`; ``path`` is then the experiment folder and
+    ``checkpoint`` its last checkpoint file); ``ValueError`` naming ``path`` and what was expected
+    if it is none."""
+    if not (Path(path) / "config.json").is_file():
+        folder = experiment_folder(path)
+        if folder is None:
+            raise ValueError(f"{path} is not a run: expected a run directory of coop-push train or coop-push "
+                             f"rllib (a config.json) or a BenchMARL experiment folder ({CONFIG_PKL} and "
+                             f"{CHECKPOINTS}/checkpoint_<frames>.pt), or a folder holding exactly one")
+        meta, ckpt = experiment_meta(folder)
+        return Run(folder, meta, ckpt)
     meta, ckpt = latest(path)
     if not isinstance(meta, dict) or "env_config" not in meta or "training" not in meta:
         raise ValueError(f"{path}: its config.json is not that of a coop-push train or coop-push rllib run")
