@@ -49,3 +49,20 @@ def test_the_learners_table_covers_every_framework():
 
     assert set(LEARNERS) == set(FRAMEWORKS)
     assert tuple(ACTIVATION_MODULES) == ACTIVATIONS
+
+
+def test_a_benchmarl_run_is_named_after_its_algorithm_and_is_not_in_the_table():
+    from train.config.settings import BenchMARLSettings
+
+    for algo in ("coop_mappo", "coop_ippo", "masac"):
+        m = method_of(BenchMARLSettings(mode=algo, seed=2).to_dict())
+        assert (m.name, m.framework, m.command) == (f"benchmarl-{algo}", "benchmarl", None)
+        assert m.name not in METHODS
+    s = BenchMARLSettings(mode="coop_ippo", seed=7, timesteps=800, eval_episodes=2, algorithm_config={"lmbda": 0.9})
+    assert BenchMARLSettings.from_dict(s.to_dict()) == s
+    with pytest.raises(ValueError, match="mode must be the name of a BenchMARL algorithm"):
+        BenchMARLSettings(mode="coop mappo")
+    with pytest.raises(ValueError, match="unknown training configuration keys"):
+        BenchMARLSettings.from_dict({**s.to_dict(), "n_envs": 4})
+    with pytest.raises(ValueError, match="expected 'benchmarl'"):
+        BenchMARLSettings.from_dict({"framework": "rllib", "mode": "shared"})
