@@ -1,11 +1,10 @@
 """docs/results.sh: the commands it issues (a recording `coop-push` on PATH) and the names it uses."""
-import os
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from script_sandbox import script_sandbox
 
 from coop_env.presets import PRESETS
 from coop_env.trajectories import TASKS
@@ -39,20 +38,7 @@ fi
 @pytest.fixture
 def sandbox(tmp_path):
     """A copy of the script in tmp_path/docs (it writes below its parent folder) and the recorder."""
-    (tmp_path / "docs").mkdir()
-    shutil.copy(SCRIPT, tmp_path / "docs" / "results.sh")
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "coop-push").write_text(RECORDER)
-    (bin_dir / "coop-push").chmod(0o755)
-    log = tmp_path / "calls.log"
-    env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}", "COOP_PUSH_LOG": str(log)}
-
-    def run(**kw: str) -> list[str]:
-        subprocess.run(["bash", str(tmp_path / "docs" / "results.sh")], env={**env, **kw}, check=True,
-                       capture_output=True, timeout=60)
-        return log.read_text().splitlines()
-    return tmp_path, run
+    return tmp_path, script_sandbox(tmp_path, SCRIPT, RECORDER)
 
 
 def test_script_parses():

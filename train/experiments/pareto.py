@@ -44,6 +44,7 @@ from train.config.seeds import evaluation_seeds
 from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds, evaluation_code_version
 from train.evaluation.statistics import aggregate_matrix
 from train.learners.frameworks import policy_source
+from train.reports.plots import force_error_axes
 from train.runs.checkpoint import read_meta
 
 DEFAULT_METHODS = ("centralized", "shared", "centralized-wrench", "centralized-wrench-residual")
@@ -360,15 +361,9 @@ def _plot(path: Path, results: dict[str, Any]) -> None:
                         mfc="none" if name == "qp" else "k")
         of = r["points"]["oracle"][X_METRIC]["iqm"]
         pe = 100 * r["points"]["baseline"][Y_METRIC]["iqm"]
-        ax.axvspan(0, (1 + results["force_tolerance"]) * of, color="g", alpha=0.06)
-        ax.axhline(pe, color="k", ls=":", lw=0.8)
-        ax.set_xlabel("mean max normal force (N)")
-        ax.set_ylabel("RMS position error (cm)")
-        ax.set_yscale("log")
-        ax.set_title(f"preset {p} (labels: force weight; shaded: within "
-                     f"{100 * results['force_tolerance']:.0f} % of the oracle's force)", fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        force_error_axes(ax, of, pe, results["force_tolerance"],
+                         f"preset {p} (labels: force weight; shaded: within "
+                         f"{100 * results['force_tolerance']:.0f} % of the oracle's force)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

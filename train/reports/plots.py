@@ -13,7 +13,7 @@ import numpy as np
 
 from coop_env import EnvConfig
 
-__all__ = ["comparison_plots"]
+__all__ = ["comparison_plots", "TRADEOFF_POINTS", "force_error_axes", "tradeoff_points", "tradeoff_plot"]
 
 
 def comparison_plots(out: Path, methods: dict[str, list[tuple[str, list, dict]]], agg: dict[str, Any],
@@ -120,3 +120,88 @@ def _steps_formatter():
     from matplotlib.ticker import FuncFormatter  # matplotlib: only for plots
 
     return FuncFormatter(lambda x, _: f"{x / 1e6:.1f}M" if abs(x) >= 1e6 else f"{x / 1e3:.0f}k")
+
+
+#: the analytic points of :func:`tradeoff_plot`: the planner (the error bound) and the oracle (the force bound)
+TRADEOFF_POINTS = ("baseline", "oracle")
+
+
+def force_error_axes(ax: Any, oracle_force: float, planner_err_cm: float, force_tolerance: float, title: str) -> None:
+    """The axes of a tracking-against-force plot: forces up to ``(1 + force_tolerance)`` x the
+    oracle's shaded, the planner's error dotted, log error axis, ``title``, grid and legend."""
+    ax.axvspan(0, (1 + force_tolerance) * oracle_force, color="g", alpha=0.06)
+    ax.axhline(planner_err_cm, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("mean max normal force (N)")
+    ax.set_ylabel("RMS position error (cm)")
+    ax.set_yscale("log")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def tradeoff_points(reports: list[tuple[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """Per task, the points of :func:`tradeoff_plot` from comparison reports (``(label,
+    results.json)``; a learned method is shown as ``label: method``, the analytic ones once per
+    task from its first report): ``task -> name -> {split: {"force", "err", "err_ratio",
+    "force_ratio"}}`` with IQMs (force in N, error in cm), ``split`` ``id`` and, where the report
+    has it, ``ood``; the ratios are to the planner's error and the oracle's force on that split."""
+    if not reports:
+        raise ValueError("reports must name at least one comparison report, got none")
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for label, res in reports:
+        if not isinstance(res, dict) or "aggregates" not in res or "env_config" not in res:
+            raise ValueError(f"report {label!r} must be a comparison's results.json (with 'aggregates' "
+                             "and 'env_config')")
+        missing = [p for p in TRADEOFF_POINTS if p not in res["aggregates"]]
+        if missing:
+            raise ValueError(f"report {label!r} lacks the analytic policies {missing} (compare with "
+                             "--analytic oracle)")
+        splits = {"id": res["aggregates"]}
+        if "ood" in res:
+            splits["ood"] = res["ood"]["aggregates"]
+        task = out.setdefault(res["env_config"]["task"], {})
+        for name in res["aggregates"]:
+            key = name if name in TRADEOFF_POINTS else f"{label}: {name}"
+            if name in TRADEOFF_POINTS and name in task:
+                continue
+            task[key] = {}
+            for split, agg in splits.items():
+                err, force = 100 * agg[name]["rms_pos_err"]["iqm"], agg[name]["mean_max_normal"]["iqm"]
+                task[key][split] = {"err": err, "force": force,
+                                    "err_ratio": err / (100 * agg["baseline"]["rms_pos_err"]["iqm"]),
+                                    "force_ratio": force / agg["oracle"]["mean_max_normal"]["iqm"]}
+    return out
+
+
+def tradeoff_plot(path: str | Path, reports: list[tuple[str, dict[str, Any]]],
+                  force_tolerance: float = 0.1) -> dict[str, dict[str, dict[str, Any]]]:
+    """Tracking against force (RMS position error over mean max normal force, the paper's objective,
+    eq. 2), one panel per task, of the comparison ``reports`` (:func:`tradeoff_points`): filled
+    markers the preset's friction, hollow the held-out friction, joined by a dotted line; shaded the
+    forces within ``force_tolerance`` of the oracle's, dotted the planner's error. Returns the points."""
+    if not isinstance(force_tolerance, (int, float)) or not 0 <= force_tolerance < 1:
+        raise ValueError(f"force_tolerance must be a number in [0, 1), got {force_tolerance!r}")
+    points = tradeoff_points(reports)
+    import matplotlib  # matplotlib: only for plots
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(points), figsize=(6.2 * len(points), 4.6), squeeze=False)
+    cmap = plt.get_cmap("tab10")
+    for ax, (task, by_name) in zip(axes[0], points.items(), strict=True):
+        for i, (name, splits) in enumerate(by_name.items()):
+            color = "k" if name in TRADEOFF_POINTS else cmap(i % 10)
+            marker = {"baseline": "s", "oracle": "*"}.get(name, "o")
+            ax.plot(splits["id"]["force"], splits["id"]["err"], marker, color=color, ms=8, label=name)
+            if "ood" in splits:
+                ax.plot(splits["ood"]["force"], splits["ood"]["err"], marker, color=color, ms=8, mfc="none")
+                ax.plot([splits["id"]["force"], splits["ood"]["force"]],
+                        [splits["id"]["err"], splits["ood"]["err"]], ":", color=color, lw=0.8)
+        force_error_axes(ax, by_name["oracle"]["id"]["force"], by_name["baseline"]["id"]["err"], force_tolerance,
+                         f"task {task} (filled: training friction, hollow: held-out; shaded: within "
+                         f"{100 * force_tolerance:.0f} % of the oracle's force)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return points

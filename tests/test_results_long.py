@@ -1,0 +1,128 @@
+"""docs/results_long.sh (the commands it issues, through a recording `coop-push` on PATH) and the
+tracking-against-force plot of comparison reports (train.reports.plots.tradeoff_plot,
+docs/results_long_plot.py)."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+from script_sandbox import script_sandbox
+
+from coop_env.trajectories import TASKS
+from train.config.methods import METHODS
+from train.reports.plots import tradeoff_plot, tradeoff_points
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "docs" / "results_long.sh"
+SPEC = importlib.util.spec_from_file_location("results_long_plot", ROOT / "docs" / "results_long_plot.py")
+results_long_plot = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(results_long_plot)
+
+# records its arguments, one call per line, arguments separated by '|'
+RECORDER = """#!/usr/bin/env bash
+(IFS='|'; echo "$*") >> "$COOP_PUSH_LOG"
+"""
+
+
+@pytest.fixture
+def sandbox(tmp_path):
+    run = script_sandbox(tmp_path, SCRIPT, RECORDER)
+    return tmp_path, lambda **kw: [line.split("|") for line in run(**kw)]
+
+
+def test_script_parses_and_names_exist():
+    assert subprocess.run(["bash", "-n", str(SCRIPT)]).returncode == 0
+    text = SCRIPT.read_text()
+    assert set(re.findall(r"--method (\S+)", text)) <= set(METHODS)
+    assert set(re.search(r"\$\{TASKS:-([^}]*)\}", text).group(1).split()) <= set(TASKS)
+
+
+def test_residual_part_trains_each_seed_then_compares_and_skips_finished_runs(sandbox):
+    root, run = sandbox
+    out = root / "out"
+    done = out / "hold-pressure" / "shared-residual-s1"
+    done.mkdir(parents=True)
+    (done / "config.json").write_text(json.dumps({"timesteps_done": 4096}))
+    calls = run(OUT=str(out), PARTS="residual", SEEDS="0 1", RESIDUAL_STEPS="4096")
+    assert [c[0] for c in calls] == ["train", "train", "compare", "train", "compare"]
+    for c, (task, seed) in zip((calls[0], calls[1], calls[3]), (("circle", 0), ("circle", 1), ("hold", 0)),
+                               strict=True):
+        assert c[c.index("--method") + 1] == "shared-residual" and c[c.index("--task") + 1] == task
+        assert c[c.index("--seed") + 1] == str(seed) and c[c.index("--timesteps") + 1] == "4096"
+        assert c[c.index("--out") + 1] == f"{out}/{task}-pressure/shared-residual-s{seed}"
+    compare = calls[4]
+    assert compare[compare.index("--split") + 1] == "both" and "oracle" in compare
+    log = (out / "times.log").read_text()
+    assert "start residual circle" in log and "end residual hold" in log
+
+
+def test_probes_pass_the_memory_json_as_one_argument(sandbox):
+    root, run = sandbox
+    calls = run(OUT=str(root / "out"), PARTS="probes", PROBES="shared-f1-mem", PROBE_SEEDS="2",
+                PROBE_STEPS="8192")
+    train, compare = calls
+    assert train[train.index("--memory") + 1] == '{"integral_tau": 0.5, "last_force": true}'
+    assert train[train.index("--force-weight") + 1] == "1.0" and train[train.index("--seed") + 1] == "2"
+    assert "--allow-reward-difference" in compare and compare[-1] == f"{root}/out/probes/shared-f1-mem/report"
+
+
+def test_an_unknown_probe_stops_the_script(sandbox):
+    root, run = sandbox
+    with pytest.raises(subprocess.CalledProcessError):
+        run(OUT=str(root / "out"), PARTS="probes", PROBES="shared-f9")
+
+
+def _agg(err_cm: float, force: float) -> dict:
+    return {"rms_pos_err": {"iqm": err_cm / 100}, "mean_max_normal": {"iqm": force}}
+
+
+def _results(task: str, method: str, err_cm: float, force: float, ood: bool = True) -> dict:
+    agg = {"baseline": _agg(0.4, 7.0), "oracle": _agg(0.4, 5.0), method: _agg(err_cm, force)}
+    res = {"env_config": {"task": task}, "aggregates": agg}
+    if ood:
+        res["ood"] = {"aggregates": {"baseline": _agg(0.5, 8.0), "oracle": _agg(0.4, 6.0),
+                                     method: _agg(2 * err_cm, force)}}
+    return res
+
+
+def test_tradeoff_points_are_ratios_to_the_planner_and_the_oracle_per_task_and_split():
+    pts = tradeoff_points([("a", _results("circle", "ppo-shared", 0.2, 5.5)),
+                           ("b", _results("circle", "ppo-ctde", 0.8, 10.0, ood=False)),
+                           ("c", _results("hold", "ppo-shared", 0.4, 5.0))])
+    assert list(pts) == ["circle", "hold"]
+    assert list(pts["circle"]) == ["baseline", "oracle", "a: ppo-shared", "b: ppo-ctde"]
+    a = pts["circle"]["a: ppo-shared"]
+    assert a["id"]["err_ratio"] == pytest.approx(0.5) and a["id"]["force_ratio"] == pytest.approx(1.1)
+    assert a["ood"]["err_ratio"] == pytest.approx(0.8) and a["ood"]["force_ratio"] == pytest.approx(5.5 / 6)
+    assert "ood" not in pts["circle"]["b: ppo-ctde"]
+    assert pts["hold"]["c: ppo-shared"]["id"]["err_ratio"] == pytest.approx(1.0)
+
+
+def test_tradeoff_plot_writes_the_png_and_refuses_bad_input(tmp_path):
+    path = tmp_path / "t.png"
+    pts = tradeoff_plot(path, [("a", _results("circle", "ppo-shared", 0.2, 5.5))])
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "a: ppo-shared" in pts["circle"]
+    with pytest.raises(ValueError, match="force_tolerance"):
+        tradeoff_plot(path, [("a", _results("circle", "ppo-shared", 0.2, 5.5))], force_tolerance=1.5)
+    no_oracle = _results("circle", "ppo-shared", 0.2, 5.5)
+    del no_oracle["aggregates"]["oracle"]
+    with pytest.raises(ValueError, match="oracle"):
+        tradeoff_points([("a", no_oracle)])
+    with pytest.raises(ValueError, match="at least one"):
+        tradeoff_points([])
+
+
+def test_plot_script_labels_reports_and_prints_the_table(tmp_path, capsys):
+    rep = tmp_path / "probe-x" / "report"
+    rep.mkdir(parents=True)
+    (rep / "results.json").write_text(json.dumps(_results("circle", "ppo-shared", 0.2, 5.5)))
+    results_long_plot.main(["--out", str(tmp_path / "p.png"), str(rep), f"named={rep}"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2] == "| `circle` | probe-x: ppo-shared | 0.50x | 1.10x | 0.80x | 0.92x |"
+    assert lines[3].startswith("| `circle` | named: ppo-shared |")
+    with pytest.raises(ValueError, match="results.json"):
+        results_long_plot.read_reports([str(tmp_path)])
