@@ -10,14 +10,14 @@
 #      ($OUT/probes/NAME/report);
 #   3. plot: tracking against force of every report (docs/results/long-tradeoff.png).
 # Environment: OUT (default runs/results-long), SEEDS (default 0..4), RESIDUAL_STEPS (default
-# 1000000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0), PROBE_STEPS (default
+# 300000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0), PROBE_STEPS (default
 # 2000000), PROBES (names of part 2, default all of probe_args below), PARTS (default
 # "residual probes plot"). A run whose directory already holds its steps is not trained again.
 # Each part's start and end: $OUT/times.log.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-runs/results-long}
-RESIDUAL_STEPS=${RESIDUAL_STEPS:-1000000}
+RESIDUAL_STEPS=${RESIDUAL_STEPS:-300000}
 PROBE_STEPS=${PROBE_STEPS:-2000000}
 read -r -a SEEDS <<< "${SEEDS:-0 1 2 3 4}"
 read -r -a PROBE_SEEDS <<< "${PROBE_SEEDS:-0}"
@@ -47,7 +47,7 @@ if has residual; then
     log "start residual $task (seeds ${SEEDS[*]}, $RESIDUAL_STEPS steps)"
     for s in "${SEEDS[@]}"; do
       train "$OUT/$task-pressure/shared-residual-s$s" "$RESIDUAL_STEPS" --method shared-residual \
-          --task "$task" --preset pressure --seed "$s"
+          --task "$task" --preset pressure --seed "$s" --eval-freq $((RESIDUAL_STEPS / 2))
     done
     coop-push compare "$OUT/$task-pressure"/shared-residual-s* --analytic oracle --split both \
         --episodes 32 --out "$OUT/$task-pressure/report"

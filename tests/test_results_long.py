@@ -53,6 +53,7 @@ def test_residual_part_trains_each_seed_then_compares_and_skips_finished_runs(sa
                                strict=True):
         assert c[c.index("--method") + 1] == "shared-residual" and c[c.index("--task") + 1] == task
         assert c[c.index("--seed") + 1] == str(seed) and c[c.index("--timesteps") + 1] == "4096"
+        assert c[c.index("--eval-freq") + 1] == "2048"  # validated twice
         assert c[c.index("--out") + 1] == f"{out}/{task}-pressure/shared-residual-s{seed}"
     compare = calls[4]
     assert compare[compare.index("--split") + 1] == "both" and "oracle" in compare
