@@ -11,7 +11,7 @@
 #   3. plot: tracking against force of every report (docs/results/long-tradeoff.png).
 # Environment: OUT (default runs/results-long), SEEDS (default 0..4), RESIDUAL_STEPS (default
 # 300000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0), PROBE_STEPS (default
-# 2000000), PROBES (names of part 2, default all of probe_args below), PARTS (default
+# 2000000), PROBES (names of part 2 from probe_args below; default shared-f0.5-mem), PARTS (default
 # "residual probes plot"). A run whose directory already holds its steps is not trained again.
 # Each part's start and end: $OUT/times.log.
 set -euo pipefail
@@ -32,7 +32,7 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem)" >&2; return 1 ;;
   esac
 }
-read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem shared-f1-mem shared-f0.5}"
+read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem}"
 mkdir -p "$OUT" docs/results
 log() { echo "$(date -u +%FT%TZ) $*" >> "$OUT/times.log"; }
 has() { [[ " ${PARTS[*]} " == *" $1 "* ]]; }
