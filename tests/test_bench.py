@@ -39,7 +39,7 @@ def quick() -> dict:
     """One ``coop-push bench --quick --json`` run (a real process: stdout must be pure JSON even
     when C solvers print banners) shared by the tests of ours."""
     proc = subprocess.run([sys.executable, "-m", "train.cli", "bench", "--quick", "--json"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=600)  # a fresh clone compiles the kernels first
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout)
 
