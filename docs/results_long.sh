@@ -1,35 +1,55 @@
 #!/usr/bin/env bash
 # Reproduces "Per-agent policies at a longer budget" of docs/results.md (plain `coop-push train`
 # chains, one training at a time; no Ray needed):
-#   1. residual: `shared-residual` (per-finger policy on top of the planner) on circle and hold,
-#      preset pressure, SEEDS training seeds x RESIDUAL_STEPS steps each; then per task the
-#      comparison report with the planner and the oracle, held-out split included
-#      ($OUT/TASK-pressure/report);
+#   1. residual: `shared-residual` (per-finger policy on top of the planner) on TASKS, preset
+#      pressure, SEEDS training seeds x RESIDUAL_STEPS steps each; then per task the comparison
+#      report with the planner and the oracle, held-out split included ($OUT/TASK-pressure/report);
 #   2. probes: per-agent policies without the planner (`shared`, force weight and memory channels
-#      of PROBES) on circle/pressure, PROBE_SEEDS x PROBE_STEPS steps; one report per probe
-#      ($OUT/probes/NAME/report);
-#   3. plot: tracking against force of every report (docs/results/long-tradeoff.png).
+#      of PROBES) on PROBE_TASKS, preset pressure, PROBE_SEEDS x PROBE_STEPS steps; one report per
+#      probe and task ($OUT/probes/NAME/TASK/report);
+#   3. win: finger-action policies without the planner (WIN_METHODS: `centralized` with the memory
+#      channels) on WIN_TASKS x WIN_PRESETS, WIN_SEEDS x WIN_STEPS steps; one report per cell
+#      ($OUT/win/TASK-PRESET/report, learning curves against wall time included);
+#   4. memory: `centralized` and `shared`, with and without the memory channels, on circle/pressure,
+#      MEMORY_SEEDS x MEMORY_STEPS steps; one report ($OUT/memory/report);
+#   5. plot: tracking against force of every report (docs/results/long-tradeoff.png).
 # Environment: OUT (default runs/results-long), SEEDS (default 0..4), RESIDUAL_STEPS (default
-# 300000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0), PROBE_STEPS (default
-# 2000000), PROBES (names of part 2 from probe_args below; default shared-f0.5-mem), PARTS (default
-# "residual probes plot"). A run whose directory already holds its steps is not trained again.
-# Each part's start and end: $OUT/times.log.
+# 300000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0..4), PROBE_STEPS (default
+# 2000000), PROBES (names of part 2 from probe_args below; default shared-f0.5-mem), PROBE_TASKS
+# (default circle hold), WIN_TASKS (default circle figure8), WIN_PRESETS (default pressure paper),
+# WIN_SEEDS (default 0..4), WIN_STEPS (default 3000000), WIN_METHODS (default centralized-mem),
+# MEMORY_SEEDS (default 0..4), MEMORY_STEPS (default 500000), PARTS (default
+# "residual probes win memory plot"). A run whose directory already holds its steps is not trained
+# again. Each part's start and end: $OUT/times.log.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-runs/results-long}
 RESIDUAL_STEPS=${RESIDUAL_STEPS:-300000}
 PROBE_STEPS=${PROBE_STEPS:-2000000}
 read -r -a SEEDS <<< "${SEEDS:-0 1 2 3 4}"
-read -r -a PROBE_SEEDS <<< "${PROBE_SEEDS:-0}"
+read -r -a PROBE_SEEDS <<< "${PROBE_SEEDS:-0 1 2 3 4}"
+read -r -a PROBE_TASKS <<< "${PROBE_TASKS:-circle hold}"
+WIN_STEPS=${WIN_STEPS:-3000000}
+read -r -a WIN_SEEDS <<< "${WIN_SEEDS:-0 1 2 3 4}"
+read -r -a WIN_TASKS <<< "${WIN_TASKS:-circle figure8}"
+read -r -a WIN_PRESETS <<< "${WIN_PRESETS:-pressure paper}"
+read -r -a WIN_METHODS <<< "${WIN_METHODS:-centralized-mem}"
+MEMORY_STEPS=${MEMORY_STEPS:-500000}
+read -r -a MEMORY_SEEDS <<< "${MEMORY_SEEDS:-0 1 2 3 4}"
 read -r -a TASKS <<< "${TASKS:-circle hold}"
-read -r -a PARTS <<< "${PARTS:-residual probes plot}"
+read -r -a PARTS <<< "${PARTS:-residual probes win memory plot}"
 MEMORY='{"integral_tau": 0.5, "last_force": true}'
 probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
   case "$1" in
     shared-f0.5) ARGS=(--mode shared --force-weight 0.5) ;;
     shared-f0.5-mem) ARGS=(--mode shared --force-weight 0.5 --memory "$MEMORY") ;;
     shared-f1-mem) ARGS=(--mode shared --force-weight 1.0 --memory "$MEMORY") ;;
-    *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem)" >&2; return 1 ;;
+    shared-mem) ARGS=(--mode shared --memory "$MEMORY") ;;
+    shared) ARGS=(--mode shared) ;;
+    centralized-mem) ARGS=(--mode centralized --memory "$MEMORY") ;;
+    centralized) ARGS=(--mode centralized) ;;
+    *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \
+         "centralized-mem centralized)" >&2; return 1 ;;
   esac
 }
 read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem}"
@@ -57,19 +77,59 @@ fi
 if has probes; then
   for name in "${PROBES[@]}"; do
     probe_args "$name"
-    log "start probe $name (seeds ${PROBE_SEEDS[*]}, $PROBE_STEPS steps)"
-    for s in "${PROBE_SEEDS[@]}"; do
-      train "$OUT/probes/$name/s$s" "$PROBE_STEPS" "${ARGS[@]}" --task circle --preset pressure \
-          --seed "$s" --eval-freq 250000
+    for task in "${PROBE_TASKS[@]}"; do
+      log "start probe $name $task (seeds ${PROBE_SEEDS[*]}, $PROBE_STEPS steps)"
+      for s in "${PROBE_SEEDS[@]}"; do
+        train "$OUT/probes/$name/$task/s$s" "$PROBE_STEPS" "${ARGS[@]}" --task "$task" --preset pressure \
+            --seed "$s" --eval-freq 250000
+      done
+      coop-push compare "$OUT/probes/$name/$task"/s* --analytic oracle --split both --episodes 32 \
+          --allow-reward-difference --out "$OUT/probes/$name/$task/report"
+      log "end probe $name $task"
     done
-    coop-push compare "$OUT/probes/$name"/s* --analytic oracle --split both --episodes 32 \
-        --allow-reward-difference --out "$OUT/probes/$name/report"
-    log "end probe $name"
   done
+fi
+if has win; then
+  for task in "${WIN_TASKS[@]}"; do
+    for preset in "${WIN_PRESETS[@]}"; do
+      log "start win $task $preset (${WIN_METHODS[*]}, seeds ${WIN_SEEDS[*]}, $WIN_STEPS steps)"
+      for name in "${WIN_METHODS[@]}"; do
+        probe_args "$name"
+        for s in "${WIN_SEEDS[@]}"; do
+          train "$OUT/win/$task-$preset/$name-s$s" "$WIN_STEPS" "${ARGS[@]}" --task "$task" \
+              --preset "$preset" --seed "$s" --eval-freq 250000
+        done
+      done
+      coop-push compare "$OUT/win/$task-$preset"/*-s* --analytic oracle --split both --episodes 32 \
+          --allow-reward-difference --out "$OUT/win/$task-$preset/report"
+      log "end win $task $preset"
+    done
+  done
+fi
+if has memory; then
+  log "start memory (seeds ${MEMORY_SEEDS[*]}, $MEMORY_STEPS steps)"
+  for name in centralized centralized-mem shared shared-mem; do
+    probe_args "$name"
+    for s in "${MEMORY_SEEDS[@]}"; do
+      train "$OUT/memory/$name-s$s" "$MEMORY_STEPS" "${ARGS[@]}" --task circle --preset pressure \
+          --seed "$s" --eval-freq $((MEMORY_STEPS / 2))
+    done
+  done
+  coop-push compare "$OUT/memory"/*-s* --analytic oracle --split both --episodes 32 \
+      --out "$OUT/memory/report"
+  log "end memory"
 fi
 if has plot; then
   reports=()
   for task in "${TASKS[@]}"; do reports+=("$OUT/$task-pressure/report"); done
-  for name in "${PROBES[@]}"; do reports+=("$OUT/probes/$name/report"); done
-  python docs/results_long_plot.py --out docs/results/long-tradeoff.png "${reports[@]}"
+  for name in "${PROBES[@]}"; do
+    for task in "${PROBE_TASKS[@]}"; do reports+=("$name=$OUT/probes/$name/$task/report"); done
+  done
+  for task in "${WIN_TASKS[@]}"; do
+    for preset in "${WIN_PRESETS[@]}"; do reports+=("$OUT/win/$task-$preset/report"); done
+  done
+  reports+=("$OUT/memory/report")
+  existing=()
+  for r in "${reports[@]}"; do [ -f "${r#*=}/results.json" ] && existing+=("$r"); done
+  python docs/results_long_plot.py --out docs/results/long-tradeoff.png "${existing[@]}"
 fi

@@ -30,6 +30,9 @@ def test_a_methods_flags_select_it_and_its_run_dir_bears_its_name(name):
     assert run_name(m, 4, force_weight=0.5) == f"{name}-f0.5-s4"
     assert m.label(cfg.to_dict()) == name
     assert m.label(make_config(reward_weights={"force": 1.0}).to_dict()) == f"{name}-f1"
+    mem = make_config(reward_weights={"force": 1.0}, memory={"last_force": True}).to_dict()
+    assert m.label(mem) == f"{name}-f1-mem"  # runs that differ only in memory do not share a label
+    assert m.label(make_config(memory={"integral_tau": 0.5}).to_dict()) == f"{name}-mem"
 
 
 def test_the_table_holds_every_learned_method_once():

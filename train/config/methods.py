@@ -11,10 +11,10 @@ that select it (:attr:`Method.flags`, or ``--method NAME``), the run directories
 ``coop-push train``'s default ``runs/METHOD-TASK-PRESET-sSEED``, the sweep's ``PRESET/METHOD-sSEED``,
 the Pareto front's ``PRESET/METHOD-fW-sSEED``), the method column of the reports and the algorithm
 of the marl-eval JSON (:meth:`Method.label`: ``METHOD``, or ``METHOD-fW`` for a run trained with a
-force weight ``W`` other than the default). A run directory names its method through its
-``config.json`` (:func:`method_of`: the registered method whose settings it has, the most specific
-one, else ``MODE[-wrench][-residual]``), so every run, also one written before this table, is named
-the same way.
+force weight ``W`` other than the default, then ``-mem`` for a run with memory channels). A run
+directory names its method through its ``config.json`` (:func:`method_of`: the registered method
+whose settings it has, the most specific one, else ``MODE[-wrench][-residual]``), so every run,
+also one written before this table, is named the same way.
 
 :data:`FRAMEWORKS` tells the learners apart by the ``framework`` stored in ``config.json``: the
 command that trains (and resumes) its runs (none for BenchMARL: its methods are its algorithms,
@@ -156,10 +156,12 @@ class Method:
 
     def label(self, env_config: dict[str, Any] | None = None) -> str:
         """The name in reports and marl-eval files: :attr:`name`, with ``-fW`` when the run's
-        ``env_config`` has a force weight ``W`` other than the default."""
-        weights = (env_config or {}).get("reward_weights") or {}
-        w = weights.get("force", DEFAULT_REWARD_WEIGHTS["force"])
-        return self.name if w == DEFAULT_REWARD_WEIGHTS["force"] else f"{self.name}-f{w:g}"
+        ``env_config`` has a force weight ``W`` other than the default, then ``-mem`` when it has
+        memory channels on (``memory``; runs that differ only in the channels' options share a label)."""
+        cfg = env_config or {}
+        w = (cfg.get("reward_weights") or {}).get("force", DEFAULT_REWARD_WEIGHTS["force"])
+        out = self.name if w == DEFAULT_REWARD_WEIGHTS["force"] else f"{self.name}-f{w:g}"
+        return out + ("-mem" if any(v not in (None, False) for v in (cfg.get("memory") or {}).values()) else "")
 
 
 def _methods() -> list[Method]:
