@@ -1,62 +1,43 @@
 """Evaluate runs of the BenchMARL recipe (``python -m benchmarl.run algorithm=coop_mappo|coop_ippo
 task=coop_push/<task> experiment=coop_push ...``, docs/ecosystem.md) and plot their learning curves.
 
-Each run's newest checkpoint is loaded with ``coop_env.benchmarl_task.BenchMARLPolicy`` and
+Each run's newest checkpoint (``train.runs.benchmarl.experiment_meta``) is loaded with
+``coop_env.benchmarl_task.BenchMARLPolicy`` and
 evaluated as ``coop-push evaluate`` does (``train.evaluation.protocol.evaluate_policy_on_seeds`` on
 ``evaluation_seeds(seed, episodes)``, deterministic actions; IQM over the episodes, success: mean),
 beside the planner (``baseline``) on the same seeds. The wall time of a run is the time from its
-Hydra config (written at the start) to that checkpoint. The curves are the runs' own csv logs:
+Hydra config (written at the start) to that checkpoint. The curves are the runs' own csv logs
+(``train.runs.benchmarl.read_benchmarl_eval_log``, as ``coop-push compare`` reads them):
 ``eval/info/rms_pos_err`` and ``eval/info/mean_max_normal`` (BenchMARL's deterministic evaluation
 episodes, every ``evaluation_interval`` frames) against the frames. Needs BenchMARL (and matplotlib
 for ``--plot``). Usage::
 
     python docs/benchmarl_recipe.py RUN_DIR... [--episodes 32] [--json out.json] [--plot curves.png]
 
-``RUN_DIR``: a run's ``experiment.save_folder`` (or any folder above its ``checkpoints/``).
+``RUN_DIR``: a run's ``experiment.save_folder`` or its experiment folder.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from train.runs.benchmarl import experiment_folder, experiment_meta, read_benchmarl_eval_log
 
 
-def _checkpoint(run: Path) -> Path:
-    found = sorted(run.rglob("checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1]))
-    if not found:
-        raise ValueError(f"run_dir must hold a BenchMARL checkpoint (checkpoints/checkpoint_<frames>.pt), "
-                         f"none under {str(run)!r}")
-    return found[-1]
+def _folder(run: Path) -> Path:
+    folder = experiment_folder(run)
+    if folder is None:
+        raise ValueError(f"run_dir must be a BenchMARL experiment folder or its save folder, got {str(run)!r}")
+    return folder
 
 
-def _scalars(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """(iteration, value) of the csv scalar ``name`` of the run."""
-    for f in run.rglob(f"scalars/{name}.csv"):
-        rows = [(float(a), float(b)) for a, b in csv.reader(open(f)) if a]
-        return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
-    return np.zeros(0), np.zeros(0)
-
-
-def _frames_to(run: Path, rms_pos_err: float, frames_per_batch: int) -> int | None:
-    """Frames at the run's first evaluation (``eval/info/rms_pos_err``, logged at iteration ``i``
-    after ``(i + 1) * frames_per_batch`` frames) with an rms position error <= ``rms_pos_err``."""
-    it, v = _scalars(run, "eval_info_rms_pos_err")
-    hit = np.flatnonzero(v <= rms_pos_err)
-    return int((it[hit[0]] + 1) * frames_per_batch) if hit.size else None
-
-
-def _env_config(experiment: Any) -> Any:
-    from coop_env import make_config
-    from coop_env.benchmarl_task import GLOBAL_STATE
-
-    task = experiment.task
-    return make_config(task=task.task, **{k: v for k, v in task.config.items() if k != GLOBAL_STATE})
+def _frames_to(log: list[dict[str, float]], rms_pos_err: float) -> int | None:
+    """Frames at the run's first evaluation with an rms position error <= ``rms_pos_err``."""
+    return next((int(r["env_steps"]) for r in log if r["rms_pos_err"] <= rms_pos_err), None)
 
 
 def evaluate(runs: list[Path], episodes: int, seed: int) -> dict[str, Any]:
@@ -68,21 +49,19 @@ def evaluate(runs: list[Path], episodes: int, seed: int) -> dict[str, Any]:
     seeds = evaluation_seeds(seed, episodes)
     rows, cfg = [], None
     for run in runs:
-        ckpt = _checkpoint(run)
+        folder = _folder(run)
+        meta, ckpt = experiment_meta(folder)
         policy = BenchMARLPolicy.from_checkpoint(ckpt)
-        exp = policy.experiment
-        run_cfg = _env_config(exp)
+        run_cfg = policy.experiment.task.env_config()
         if cfg is not None and run_cfg.to_dict() != cfg.to_dict():
             raise ValueError(f"runs must share one env configuration; {str(run)!r} differs")
         cfg = run_cfg
         agg = aggregate(evaluate_policy_on_seeds(policy, cfg, seeds, traces=False)["episodes"])
         start = min(run.rglob(".hydra/config.yaml"), key=lambda p: p.stat().st_mtime, default=ckpt)
-        per_batch = exp.config.collected_frames_per_batch(exp.on_policy)
-        rows.append(dict(run=run.name, algorithm=exp.algorithm_name, seed=exp.seed,
-                         frames=int(ckpt.stem.split("_")[-1]),
-                         frames_per_batch=per_batch,
+        rows.append(dict(run=run.name, folder=str(folder), algorithm=meta["training"]["mode"],
+                         seed=meta["training"]["seed"], frames=meta["timesteps_done"],
                          wall_s=round(ckpt.stat().st_mtime - start.stat().st_mtime),
-                         frames_to_1cm=_frames_to(run, 0.01, per_batch),
+                         frames_to_1cm=_frames_to(read_benchmarl_eval_log(folder), 0.01),
                          rms_pos_err_cm=100 * agg["rms_pos_err"]["iqm"], mean_max_normal=agg["mean_max_normal"]["iqm"],
                          success=agg["success"]["mean"], aggregate=agg))
     planner = aggregate(evaluate_policy_on_seeds("baseline", cfg, seeds, traces=False)["episodes"])
@@ -104,7 +83,7 @@ def table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot(runs: list[Path], result: dict[str, Any], path: Path) -> None:
+def plot(result: dict[str, Any], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -112,14 +91,14 @@ def plot(runs: list[Path], result: dict[str, Any], path: Path) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     colours: dict[str, str] = {}
-    for run, row in zip(runs, result["runs"]):
+    for row in result["runs"]:
         first = row["algorithm"] not in colours
         c = colours.setdefault(row["algorithm"], f"C{len(colours)}")
-        for ax, name, scale in ((axes[0], "eval_info_rms_pos_err", 100.0),
-                                (axes[1], "eval_info_mean_max_normal", 1.0)):
-            it, v = _scalars(run, name)
-            label = row["algorithm"] if first else None
-            ax.plot((it + 1) * row["frames_per_batch"], v * scale, color=c, alpha=0.8, label=label)
+        log = read_benchmarl_eval_log(Path(row["folder"]))
+        steps = [r["env_steps"] for r in log]
+        for ax, name, scale in ((axes[0], "rms_pos_err", 100.0), (axes[1], "mean_max_normal", 1.0)):
+            ax.plot(steps, [r[name] * scale for r in log], color=c, alpha=0.8,
+                    label=row["algorithm"] if first else None)
     p = result["planner"]
     for ax, value, title in ((axes[0], p["rms_pos_err_cm"], "rms position error (cm)"),
                              (axes[1], p["mean_max_normal"], "mean max normal force (N)")):
@@ -147,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         a.json.write_text(json.dumps(result, indent=2))
     if a.plot:
-        plot(a.runs, result, a.plot)
+        plot(result, a.plot)
     return 0
 
 

@@ -151,3 +151,29 @@ def test_without_benchmarl_an_experiment_folder_asks_for_it(tmp_path):
     (tmp_path / "config.pkl").write_bytes(b"")
     with pytest.raises(ValueError, match="reading it needs benchmarl"):
         read_run(tmp_path)
+
+
+@needs_benchmarl
+def test_the_recipe_script_reads_the_folder_as_compare_does(runs, tmp_path, capsys):
+    """docs/benchmarl_recipe.py: the last checkpoint, its evaluation beside the planner, the curves of
+    read_benchmarl_eval_log; a folder that is no experiment is refused naming the argument."""
+    import importlib.util
+
+    from train.runs.benchmarl import read_benchmarl_eval_log
+
+    spec = importlib.util.spec_from_file_location("benchmarl_recipe",
+                                                  Path(__file__).parents[1] / "docs" / "benchmarl_recipe.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    out = tmp_path / "r.json"
+    assert recipe.main([str(runs["save"]), "--episodes", "2", "--json", str(out), "--plot", str(tmp_path / "c.png")]) == 0
+    result = json.loads(out.read_text())
+    (row,) = result["runs"]
+    assert (row["algorithm"], row["seed"], row["frames"]) == ("coop_mappo", 3, 800)
+    log = read_benchmarl_eval_log(runs["folder"])
+    hit = [r["env_steps"] for r in log if r["rms_pos_err"] <= 0.01]
+    assert row["frames_to_1cm"] == (int(hit[0]) if hit else None)
+    assert result["env_config"]["max_cycles"] == 50 and len(result["seeds"]) == 2
+    assert (tmp_path / "c.png").stat().st_size > 0 and "planner (baseline)" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="run_dir must be a BenchMARL experiment folder"):
+        recipe.main([str(tmp_path)])
