@@ -166,7 +166,8 @@ def test_the_recipe_script_reads_the_folder_as_compare_does(runs, tmp_path, caps
     recipe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(recipe)
     out = tmp_path / "r.json"
-    assert recipe.main([str(runs["save"]), "--episodes", "2", "--json", str(out), "--plot", str(tmp_path / "c.png")]) == 0
+    plot = tmp_path / "c.png"
+    assert recipe.main([str(runs["save"]), "--episodes", "2", "--json", str(out), "--plot", str(plot)]) == 0
     result = json.loads(out.read_text())
     (row,) = result["runs"]
     assert (row["algorithm"], row["seed"], row["frames"]) == ("coop_mappo", 3, 800)
@@ -174,6 +175,6 @@ def test_the_recipe_script_reads_the_folder_as_compare_does(runs, tmp_path, caps
     hit = [r["env_steps"] for r in log if r["rms_pos_err"] <= 0.01]
     assert row["frames_to_1cm"] == (int(hit[0]) if hit else None)
     assert result["env_config"]["max_cycles"] == 50 and len(result["seeds"]) == 2
-    assert (tmp_path / "c.png").stat().st_size > 0 and "planner (baseline)" in capsys.readouterr().out
+    assert plot.stat().st_size > 0 and "planner (baseline)" in capsys.readouterr().out
     with pytest.raises(ValueError, match="run_dir must be a BenchMARL experiment folder"):
         recipe.main([str(tmp_path)])
