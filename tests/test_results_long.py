@@ -64,11 +64,42 @@ def test_residual_part_trains_each_seed_then_compares_and_skips_finished_runs(sa
 def test_probes_pass_the_memory_json_as_one_argument(sandbox):
     root, run = sandbox
     calls = run(OUT=str(root / "out"), PARTS="probes", PROBES="shared-f1-mem", PROBE_SEEDS="2",
-                PROBE_STEPS="8192")
+                PROBE_STEPS="8192", PROBE_TASKS="hold")
     train, compare = calls
     assert train[train.index("--memory") + 1] == '{"integral_tau": 0.5, "last_force": true}'
     assert train[train.index("--force-weight") + 1] == "1.0" and train[train.index("--seed") + 1] == "2"
-    assert "--allow-reward-difference" in compare and compare[-1] == f"{root}/out/probes/shared-f1-mem/report"
+    assert train[train.index("--task") + 1] == "hold"
+    assert "--allow-reward-difference" in compare and compare[-1] == f"{root}/out/probes/shared-f1-mem/hold/report"
+
+
+def test_probes_run_on_circle_and_hold_by_default(sandbox):
+    root, run = sandbox
+    calls = run(OUT=str(root / "out"), PARTS="probes", PROBE_SEEDS="0", PROBE_STEPS="8192")
+    assert [(c[0], c[c.index("--task") + 1] if "--task" in c else None) for c in calls] == [
+        ("train", "circle"), ("compare", None), ("train", "hold"), ("compare", None)]
+
+
+def test_win_part_trains_every_cell_with_memory_then_compares_each(sandbox):
+    root, run = sandbox
+    out = root / "out"
+    calls = run(OUT=str(out), PARTS="win", WIN_SEEDS="0 1", WIN_STEPS="8192", WIN_TASKS="figure8",
+                WIN_PRESETS="pressure paper")
+    assert [c[0] for c in calls] == ["train", "train", "compare"] * 2
+    first = calls[0]
+    assert first[first.index("--mode") + 1] == "centralized" and "--memory" in first
+    assert first[first.index("--task") + 1] == "figure8" and first[first.index("--preset") + 1] == "pressure"
+    assert first[first.index("--out") + 1] == f"{out}/win/figure8-pressure/centralized-mem-s0"
+    assert calls[3][calls[3].index("--preset") + 1] == "paper"
+    assert calls[5][-1] == f"{out}/win/figure8-paper/report" and "oracle" in calls[5]
+
+
+def test_memory_part_trains_both_modes_with_and_without_memory(sandbox):
+    root, run = sandbox
+    calls = run(OUT=str(root / "out"), PARTS="memory", MEMORY_SEEDS="3", MEMORY_STEPS="8192")
+    trains = [c for c in calls if c[0] == "train"]
+    assert [(c[c.index("--mode") + 1], "--memory" in c) for c in trains] == [
+        ("centralized", False), ("centralized", True), ("shared", False), ("shared", True)]
+    assert all(c[c.index("--eval-freq") + 1] == "4096" for c in trains) and calls[-1][0] == "compare"
 
 
 def test_an_unknown_probe_stops_the_script(sandbox):

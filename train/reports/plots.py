@@ -1,5 +1,6 @@
 """The plots of a comparison (PNG): learning curves from each run's ``eval_log.csv`` (validation
-seeds) with the baseline's level on the same validation seeds as a line; tracking error over time for
+seeds), against environment steps and against the wall clock since the run's start (evaluations
+included), with the baseline's level on the same validation seeds as a line; tracking error over time for
 one evaluation episode, one run per method; normal-force profiles (per finger) for that episode; a bar
 chart of the metrics (IQM with 95 % interval).
 """
@@ -30,23 +31,28 @@ def comparison_plots(out: Path, methods: dict[str, list[tuple[str, list, dict]]]
     colors = {n: plt.get_cmap("tab10")(i % 10) for i, n in enumerate(names)}
     files = {}
     if curves:
-        fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
-        for ax, (k, lab, s) in zip(axes, (("rms_pos_err", "rms position error (cm)", 100),
-                                          ("mean_max_normal", "mean max normal force (N)", 1),
-                                          ("return", "episode return", 1)), strict=True):
-            levels = []
-            for name, items in curves.items():
-                for i, (c, base) in enumerate(items):
-                    ax.plot(c["env_steps"], c[k] * s, color=colors.get(name, "k"), alpha=0.8,
-                            label=name if i == 0 else None)
-                    levels.append(base[k] * s)
-            ax.axhline(float(np.mean(levels)), color="k", ls="--", label=f"{baseline}")
-            ax.set_xlabel("environment steps")
-            ax.xaxis.set_major_formatter(_steps_formatter())
-            ax.set_ylabel(lab)
-            if k == "rms_pos_err":
-                ax.set_yscale("log")
-            ax.grid(alpha=0.3)
+        fig, grid = plt.subplots(2, 3, figsize=(14, 7.2))
+        for row, (x_key, x_label, x_scale) in zip(grid, (("env_steps", "environment steps", 1),
+                                                          ("wall_clock_s", "wall clock since the run's start (min)",
+                                                           1 / 60)), strict=True):
+            for ax, (k, lab, s) in zip(row, (("rms_pos_err", "rms position error (cm)", 100),
+                                             ("mean_max_normal", "mean max normal force (N)", 1),
+                                             ("return", "episode return", 1)), strict=True):
+                levels = []
+                for name, items in curves.items():
+                    for i, (c, base) in enumerate(items):
+                        ax.plot(np.asarray(c[x_key]) * x_scale, c[k] * s, color=colors.get(name, "k"), alpha=0.8,
+                                label=name if i == 0 else None)
+                        levels.append(base[k] * s)
+                ax.axhline(float(np.mean(levels)), color="k", ls="--", label=f"{baseline}")
+                ax.set_xlabel(x_label)
+                if x_key == "env_steps":
+                    ax.xaxis.set_major_formatter(_steps_formatter())
+                ax.set_ylabel(lab)
+                if k == "rms_pos_err":
+                    ax.set_yscale("log")
+                ax.grid(alpha=0.3)
+        axes = grid[0]
         axes[0].legend(fontsize=8)
         fig.tight_layout()
         fig.savefig(out / "learning_curves.png", dpi=110)
