@@ -47,9 +47,10 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     shared-mem) ARGS=(--mode shared --memory "$MEMORY") ;;
     shared) ARGS=(--mode shared) ;;
     centralized-mem) ARGS=(--mode centralized --memory "$MEMORY") ;;
+    centralized-f0.3-mem) ARGS=(--mode centralized --force-weight 0.3 --memory "$MEMORY") ;;
     centralized) ARGS=(--mode centralized) ;;
     *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \
-         "centralized-mem centralized)" >&2; return 1 ;;
+         "centralized-mem centralized-f0.3-mem centralized)" >&2; return 1 ;;
   esac
 }
 read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem}"
