@@ -22,7 +22,7 @@ RANKS = {"config": 0, "runs": 1, "evaluation": 1, "learners": 2, "reports": 3, "
 LEARNER_RANKS = {"process": 0, "sb3": 1, "rllib": 1, "benchmarl": 1, "frameworks": 2}
 #: what a function may import (the first import of a function says why in a comment): optional or
 #: heavy dependencies used by a few code paths only
-OPTIONAL = {"ray", "grpc", "torchrl", "benchmarl", "matplotlib", "sb3_contrib", "vmas", "mpe2", "imageio_ffmpeg"}
+OPTIONAL = {"ray", "grpc", "torchrl", "benchmarl", "matplotlib", "vmas", "mpe2", "imageio_ffmpeg"}
 #: (file, module) imported inside a function for a reason of its own
 EXCEPTIONS = {("train/bench/peers.py", "torch"),  # VMAS' threads, only when the peers are measured
               ("train/commands/bench.py", "train.bench.training"),  # torch only for bench --train

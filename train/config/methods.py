@@ -4,10 +4,10 @@ A method is ``MODE[-wrench][-residual]`` for Stable-Baselines3 (``coop-push trai
 ``rllib-MODE`` for RLlib (``coop-push rllib``) and ``benchmarl-ALGORITHM`` for a BenchMARL experiment
 (trained by BenchMARL's own command line, read by ``coop-push compare`` and ``evaluate``; ALGORITHM is
 BenchMARL's name, e.g. ``benchmarl-coop_mappo`` for the shipped MAPPO recipe, ``benchmarl-mappo`` for
-BenchMARL's own MAPPO), or a registered variant of one of them that fixes
-more settings under a name of its own (:func:`register_method`, e.g. ``centralized-wide``: the
-centralized method with larger networks). The name is the same everywhere: the command-line flags
-that select it (:attr:`Method.flags`, or ``--method NAME``), the run directories (:func:`run_name`:
+BenchMARL's own MAPPO), or a registered variant of one of them that fixes more settings under a name
+of its own (:func:`register_method`; ``shared-lstm`` and ``centralized-lstm``: those modes with an LSTM
+policy, ``recurrent``). The name is the same everywhere: the command-line flags that select it
+(:attr:`Method.flags`, or ``--method NAME``), the run directories (:func:`run_name`:
 ``coop-push train``'s default ``runs/METHOD-TASK-PRESET-sSEED``, the sweep's ``PRESET/METHOD-sSEED``,
 the Pareto front's ``PRESET/METHOD-fW-sSEED``), the method column of the reports and the algorithm
 of the marl-eval JSON (:meth:`Method.label`: ``METHOD``, or ``METHOD-fW`` for a run trained with a
@@ -32,7 +32,15 @@ from typing import Any
 
 from coop_env.config import DEFAULT_REWARD_WEIGHTS
 from coop_env.registry import Registry
-from train.config.settings import ACTIONS, BenchMARLSettings, PPOSettings, RLlibConfig, TrainConfig, stored_framework
+from train.config.settings import (
+    ACTIONS,
+    RECURRENT_MODES,
+    BenchMARLSettings,
+    PPOSettings,
+    RLlibConfig,
+    TrainConfig,
+    stored_framework,
+)
 
 __all__ = ["Framework", "FRAMEWORKS", "Method", "METHODS", "register_method", "method", "method_of",
            "framework_of", "run_name"]
@@ -189,6 +197,9 @@ def register_method(m: Method, replace: bool = False) -> Method:
 
 for _m in _methods():
     register_method(_m)
+#: the recurrent variants: an LSTM policy (sb3-contrib's RecurrentPPO, ``recurrent``) per finger or centralized
+for _mode in RECURRENT_MODES:
+    register_method(Method("sb3", _mode, settings={"recurrent": True, "fast_update": False}, name=f"{_mode}-lstm"))
 
 
 def method(name: str) -> Method:

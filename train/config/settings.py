@@ -34,7 +34,7 @@ from typing import Any, ClassVar
 from train.config.seeds import TRAIN_SEED_LIMIT
 
 __all__ = ["PPOSettings", "TrainConfig", "RLlibConfig", "BenchMARLSettings", "RECIPES",
-           "LEGACY", "ACTIONS", "ACTIVATIONS", "CRITIC_STATES",
+           "LEGACY", "ACTIONS", "ACTIVATIONS", "CRITIC_STATES", "RECURRENT_MODES",
            "DEFAULT_RESIDUAL_SCALE", "stored_framework"]
 
 #: what an SB3 policy outputs: finger actions, or (centralized only) the object wrench split by the LP
@@ -44,11 +44,14 @@ ACTIVATIONS = ("tanh", "relu")
 #: scale of the learned action (or wrench) added to the planner's in residual mode
 DEFAULT_RESIDUAL_SCALE = 0.5
 
-#: the earlier recipe (MAPPO-style): what it changes from the defaults
+#: the modes a recurrent (LSTM) policy trains in (``recurrent``)
+RECURRENT_MODES = ("shared", "centralized")
+
 #: what the ``ctde`` critic reads of the global state besides the own observation (``critic_state``):
 #: every finger's last applied forces, or all of ``core.state()`` (runs written before the setting)
 CRITIC_STATES: tuple[str, ...] = ("forces", "state")
 
+#: the earlier recipe (MAPPO-style): what it changes from the defaults
 LEGACY: dict[str, Any] = {"timesteps": 500_000, "n_envs": 16, "n_steps": 256, "n_minibatches": 8,
                           "n_epochs": 10, "learning_rate": 3e-4, "net_arch": [128, 128], "stagger": False,
                           "eval_freq": 50_000, "checkpoint_freq": 100_000}
@@ -256,6 +259,14 @@ class TrainConfig(PPOSettings):
     """run SB3's PPO update (PPO.train) with its passes written out (train/learners/sb3/fast_update.py:
     the same loss, minibatches and optimizer, the numbers up to float32 rounding; MLP policies with a
     Gaussian only, others always run SB3's); --no-fast-update: SB3's own"""
+    recurrent: bool = False
+    """an LSTM policy (the methods shared-lstm and centralized-lstm): sb3-contrib's RecurrentPPO with
+    MlpLstmPolicy (the observations pass through an LSTM, one for the actor and one for the critic,
+    before the net_arch MLPs; its state is carried through each episode), the same PPO settings on
+    sequences of the rollout; shared and centralized modes with finger actions only, no residual,
+    overlap or fast_update (train/learners/sb3/recurrent.py)"""
+    lstm_hidden_size: int = 64
+    """recurrent: hidden units of the actor's and of the critic's LSTM (one layer each)"""
 
     def validate(self) -> None:
         super().validate()
@@ -263,14 +274,28 @@ class TrainConfig(PPOSettings):
         _check_choice("critic_state", self.critic_state, CRITIC_STATES)
         if self.action == "wrench" and self.mode != "centralized":
             raise ValueError(f"action='wrench' needs mode='centralized', got mode={self.mode!r}")
-        _check_bools(self, ("residual", "stagger", "norm_obs", "norm_reward", "overlap", "fast_update"))
+        _check_bools(self, ("residual", "stagger", "norm_obs", "norm_reward", "overlap", "fast_update",
+                            "recurrent"))
         _check_ints(self, ("n_envs", "n_steps", "n_minibatches", "eval_episodes", "torch_threads",
-                           "sim_threads"), 1)
+                           "sim_threads", "lstm_hidden_size"), 1)
+        if self.recurrent:
+            self._check_recurrent()
         _check_ints(self, ("eval_freq",), 0)
         _check_reals(self, (("residual_scale", 0.0, math.inf), ("clip_obs", 0.0, math.inf)))
         if self.log_std_init is not None and (not _is_real(self.log_std_init)
                                               or not math.isfinite(self.log_std_init)):
             raise ValueError(f"log_std_init must be a finite number or None, got {self.log_std_init!r}")
+
+    def _check_recurrent(self) -> None:
+        """What RecurrentPPO cannot do: ``ValueError`` naming the setting."""
+        if self.mode not in RECURRENT_MODES:
+            raise ValueError(f"recurrent=True needs mode in {RECURRENT_MODES}, got mode={self.mode!r}")
+        for name, bad, why in (("action", "wrench", "finger actions only"),
+                               ("residual", True, "no residual on the planner"),
+                               ("overlap", True, "rollouts in this process only (--no-overlap)"),
+                               ("fast_update", True, "sb3-contrib's own update (--no-fast-update)")):
+            if getattr(self, name) == bad:
+                raise ValueError(f"recurrent=True cannot run with {name}={bad!r}: {why}")
 
     @property
     def log_std(self) -> float:

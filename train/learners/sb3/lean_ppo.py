@@ -27,10 +27,26 @@ from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 from train.learners.sb3.fast_update import MlpUpdate, supported
 from train.learners.sb3.venvs import set_normalization_state
 
-__all__ = ["LeanPPO"]
+__all__ = ["LeanPPO", "PhaseClock"]
 
 
-class LeanPPO(PPO):
+class PhaseClock:
+    """``phase_s``: the seconds an SB3 algorithm spent collecting rollouts (callbacks included) and
+    updating the networks, timed by ``with self._timed(phase):`` (``_start_phase_clock`` in ``_setup_model``)."""
+
+    def _start_phase_clock(self) -> None:
+        self.phase_s = {"rollout": 0.0, "update": 0.0}
+
+    @contextlib.contextmanager
+    def _timed(self, phase: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.phase_s[phase] += time.perf_counter() - t0
+
+
+class LeanPPO(PhaseClock, PPO):
     """SB3 PPO whose rollout collection does per step what SB3's does, vectorised: one
     batched value bootstrap for all time-limit truncated slots (SB3: one forward pass each,
     and on the batched core all environments of a batch truncate at the same step), the
@@ -42,22 +58,13 @@ class LeanPPO(PPO):
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        #: seconds spent collecting rollouts (callbacks included) and updating the networks
-        self.phase_s = {"rollout": 0.0, "update": 0.0}
+        self._start_phase_clock()
         #: with ``overlap``: the :class:`train.learners.sb3.overlap.RolloutWorker` that collects rollouts
         self.rollout_worker = None
         self._mlp_update: MlpUpdate | None = None
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "rollout_worker", "_mlp_update", "fast_update"]
-
-    @contextlib.contextmanager
-    def _timed(self, phase: str) -> Iterator[None]:
-        t0 = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.phase_s[phase] += time.perf_counter() - t0
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         with self._timed("rollout"):

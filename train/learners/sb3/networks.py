@@ -1,4 +1,4 @@
-"""The SB3 policy networks: MLP actor-critics, and the CTDE actor-critic.
+"""The SB3 policy networks: MLP actor-critics, the CTDE actor-critic, and the LSTM actor-critic.
 
 CTDE (centralized training, decentralized execution; MAPPO, Yu et al. 2022): in ``--mode ctde``
 each slot observation is ``[own observation, the critic's part of the global state]``
@@ -13,6 +13,8 @@ world-frame pose and reference and the time, which the value does not depend on 
 already holds the errors and the reference in the object frame), and with them the actor learned
 far slower than ``shared``'s (docs/results.md, "The centralized critic").
 
+``recurrent`` runs use sb3-contrib's ``MlpLstmPolicy`` (:mod:`train.learners.sb3.recurrent`).
+
 :func:`policy_kwargs` is the one description of a run's network (from its training settings), used
 to train it, to rebuild it when a run is loaded (:func:`build_sb3_policy`) and in the rollout worker.
 """
@@ -23,6 +25,7 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
+from sb3_contrib.ppo_recurrent import MlpLstmPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
@@ -113,21 +116,27 @@ class CTDEPolicy(ActorCriticPolicy):
 
 def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
     """The SB3 ``policy_kwargs`` of a run: separate actor and critic MLPs of ``tc.net_arch``, its
-    activation and initial log standard deviation (and the CTDE actor's input size)."""
+    activation and initial log standard deviation (and the CTDE actor's input size; with
+    ``recurrent``, the size of the actor's and the critic's own one-layer LSTMs that the MLPs follow)."""
     kw: dict[str, Any] = dict(net_arch=dict(pi=list(tc.net_arch), vf=list(tc.net_arch)),
                               activation_fn=ACTIVATION_MODULES[tc.activation], log_std_init=tc.log_std)
     if layout.mode == "ctde":
         kw["actor_obs_dim"] = layout.actor_obs_dim
+    if tc.recurrent:
+        kw.update(lstm_hidden_size=tc.lstm_hidden_size, n_lstm_layers=1, shared_lstm=False, enable_critic_lstm=True)
     return kw
 
 
-def policy_class(layout: SlotLayout) -> type[ActorCriticPolicy]:
-    """SB3's ``ActorCriticPolicy`` (SB3's ``"MlpPolicy"``), or :class:`CTDEPolicy` for ``ctde``."""
+def policy_class(layout: SlotLayout, recurrent: bool = False) -> type[ActorCriticPolicy]:
+    """SB3's ``ActorCriticPolicy`` (SB3's ``"MlpPolicy"``), :class:`CTDEPolicy` for ``ctde``, or
+    with ``recurrent`` sb3-contrib's ``MlpLstmPolicy``."""
+    if recurrent:
+        return MlpLstmPolicy
     return CTDEPolicy if layout.mode == "ctde" else ActorCriticPolicy
 
 
 def build_sb3_policy(tc: TrainConfig, layout: SlotLayout) -> ActorCriticPolicy:
     """The policy network of a run, built from its training settings (for loading; the weights
     come from the checkpoint)."""
-    return policy_class(layout)(layout.observation_space, layout.action_space, lambda _: 0.0,
-                                **policy_kwargs(tc, layout))
+    return policy_class(layout, tc.recurrent)(layout.observation_space, layout.action_space, lambda _: 0.0,
+                                              **policy_kwargs(tc, layout))

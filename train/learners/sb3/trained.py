@@ -4,7 +4,8 @@ Deterministic actions (the Gaussian mean, clipped to [-1, 1]), on the observatio
 the run's statistics, packed into slots by the run's :class:`train.learners.sb3.layout.SlotLayout`.
 :class:`TrainedPolicy` acts with finger actions (plus the planner's action in residual mode);
 :class:`WrenchTrainedPolicy` turns the network's wrench into finger actions through the minimax LP
-(:class:`train.learners.sb3.wrench.WrenchMap`). :func:`make_trained_policy` picks the class from the
+(:class:`train.learners.sb3.wrench.WrenchMap`); :class:`RecurrentTrainedPolicy` carries an LSTM
+policy's state from step to step. :func:`make_trained_policy` picks the class from the
 training settings (the periodic evaluation during training and the loading of a run use it).
 """
 
@@ -24,7 +25,7 @@ from train.learners.sb3.layout import WRENCH_DIM, SlotLayout
 from train.learners.sb3.vec_env import make_baseline_policy
 from train.learners.sb3.wrench import WrenchMap, check_wrench_config
 
-__all__ = ["TrainedPolicy", "WrenchTrainedPolicy", "make_trained_policy"]
+__all__ = ["TrainedPolicy", "WrenchTrainedPolicy", "RecurrentTrainedPolicy", "make_trained_policy"]
 
 
 class TrainedPolicy:
@@ -115,16 +116,61 @@ class WrenchTrainedPolicy(TrainedPolicy):
         return self.wrench_map.actions(a.reshape(obs.shape[0], WRENCH_DIM), state)
 
 
+class RecurrentTrainedPolicy(TrainedPolicy):
+    """A trained LSTM run (``recurrent``) as a batched policy: the arguments of :class:`TrainedPolicy`
+    (``net``: sb3-contrib's ``MlpLstmPolicy``). The actor's LSTM state (hidden and cell) is carried
+    from one ``act_batch`` to the next, one per slot (per environment; in ``shared`` mode per
+    environment and finger), and zeroed by ``reset(env_ids)`` for those environments' slots (all for
+    ``None``): the actions of ``RecurrentPPO.predict(obs, state, episode_start)`` with the state
+    carried and ``episode_start`` true at each episode's first step. ``act_batch`` takes all
+    ``num_envs`` environments at every step."""
+
+    def __init__(self, net: Any, mode: str, config: EnvConfig, num_envs: int = 1,
+                 obs_norm: dict[str, Any] | None = None, residual: bool = False,
+                 residual_scale: float = DEFAULT_RESIDUAL_SCALE, core: CoopPushCore | None = None,
+                 base_policy: Any = None, name: str = "learned", critic_state: str = "forces"):
+        super().__init__(net, mode, config, num_envs, obs_norm, residual, residual_scale, core=core,
+                         base_policy=base_policy, name=name, critic_state=critic_state)
+        lstm = net.lstm_actor
+        shape = (lstm.num_layers, self.num_envs * self.layout.slots_per_env, lstm.hidden_size)
+        self.lstm_state: tuple[th.Tensor, th.Tensor] = (th.zeros(shape), th.zeros(shape))
+
+    def reset(self, env_ids: Any = None) -> None:
+        super().reset(env_ids)
+        if env_ids is None:
+            slots = slice(None)
+        else:
+            ids = np.atleast_1d(np.asarray(env_ids))
+            ids = np.flatnonzero(ids) if ids.dtype == bool else ids.astype(np.int64)
+            spe = self.layout.slots_per_env
+            slots = th.as_tensor((ids[:, None] * spe + np.arange(spe)).ravel())
+        for x in self.lstm_state:
+            x[:, slots] = 0.0
+
+    def network_actions(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The network's deterministic slot actions, one LSTM step on from the carried state."""
+        x = self.normalise(self.layout.slot_observations(obs, np.asarray(state, dtype=np.float32)))
+        n = self.lstm_state[0].shape[1]
+        if x.shape[0] != n:
+            raise ValueError(f"obs must hold all {self.num_envs} environments of the policy (its LSTM "
+                             f"state is carried per environment), got {obs.shape[0]}")
+        with th.no_grad():
+            a, self.lstm_state = self.net._predict(th.as_tensor(x), self.lstm_state, th.zeros(n),
+                                                   deterministic=True)
+        return a.cpu().numpy()
+
+
 def make_trained_policy(net: Any, tc: TrainConfig | dict[str, Any], config: EnvConfig, num_envs: int = 1,
                         obs_norm: dict[str, Any] | None = None, core: CoopPushCore | None = None,
                         base_policy: Any = None, name: str = "learned") -> TrainedPolicy:
     """The batched policy of a network trained with settings ``tc`` (a ``TrainConfig`` or its
     ``config.json`` dict, also of an earlier version)."""
     m = method_of(tc)
-    cls = WrenchTrainedPolicy if m.action == "wrench" else TrainedPolicy
     if isinstance(tc, dict):  # a config.json dict; runs before critic_state carried the whole state
         scale, critic = tc.get("residual_scale", DEFAULT_RESIDUAL_SCALE), tc.get("critic_state", "state")
+        recurrent = bool(tc.get("recurrent", False))
     else:
-        scale, critic = tc.residual_scale, tc.critic_state
+        scale, critic, recurrent = tc.residual_scale, tc.critic_state, tc.recurrent
+    cls = WrenchTrainedPolicy if m.action == "wrench" else RecurrentTrainedPolicy if recurrent else TrainedPolicy
     return cls(net, m.mode, config, num_envs, obs_norm, m.residual, float(scale), core=core,
                base_policy=base_policy, name=name, critic_state=critic)

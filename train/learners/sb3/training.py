@@ -3,8 +3,9 @@ optionally residual on the paper's planner, with finger actions or (centralized)
 
 Reads top to bottom: the settings (:class:`train.config.settings.TrainConfig`) -> the training
 VecEnv stack (:func:`train.learners.sb3.venvs.build_training_venv`: one batched core in
-``VecMonitor`` and ``VecNormalize``) -> :class:`train.learners.sb3.lean_ppo.LeanPPO` -> ``learn``
-with the evaluation and checkpoint callback -> the last checkpoint.
+``VecMonitor`` and ``VecNormalize``) -> :class:`train.learners.sb3.lean_ppo.LeanPPO` (``recurrent``: the
+LSTM policy's :class:`train.learners.sb3.recurrent.RecurrentLeanPPO`) -> ``learn`` with the
+evaluation and checkpoint callback -> the last checkpoint.
 
 Budget: ``timesteps`` counts *environment* steps (control periods of one simulated environment),
 the same for every mode. SB3 counts slot steps, so in ``shared`` and ``ctde`` modes SB3's
@@ -52,6 +53,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import sb3_contrib
 import stable_baselines3
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -67,6 +69,7 @@ from train.learners.sb3.checkpoint import MODEL, load_normalization, save_checkp
 from train.learners.sb3.lean_ppo import LeanPPO
 from train.learners.sb3.networks import policy_class, policy_kwargs
 from train.learners.sb3.overlap import RolloutWorker
+from train.learners.sb3.recurrent import RecurrentLeanPPO
 from train.learners.sb3.trained import make_trained_policy
 from train.learners.sb3.venvs import build_training_venv, normalization_state, obs_norm
 from train.runs.checkpoint import latest, read_meta
@@ -108,8 +111,9 @@ class _Training:
             self.meta = read_meta(out)
             self.meta["training"] = tc.to_dict()
         else:
+            contrib = {"sb3_contrib": sb3_contrib.__version__} if tc.recurrent else {}
             self.meta = new_meta(name or out.name, env_cfg, tc, versions(
-                stable_baselines3=stable_baselines3.__version__, torch=torch.__version__),
+                stable_baselines3=stable_baselines3.__version__, **contrib, torch=torch.__version__),
                 sb3_num_timesteps=0, train_wall_s=0.0)
         done_env_steps = int(self.meta["timesteps_done"])
         # episodes after a resume come from a fresh stream (still in the training seed range)
@@ -121,8 +125,9 @@ class _Training:
         layout = self.venv0.layout
         # SB3's Adam (eps 1e-5), fused: one kernel for all parameters instead of a loop over tensors
         kw = {**policy_kwargs(tc, layout), "optimizer_kwargs": dict(eps=1e-5, fused=True)}
-        self.model = LeanPPO(
-            policy_class(layout), self.venv, learning_rate=tc.learning_rate, n_steps=tc.n_steps,
+        algorithm = RecurrentLeanPPO if tc.recurrent else LeanPPO
+        self.model = algorithm(
+            policy_class(layout, tc.recurrent), self.venv, learning_rate=tc.learning_rate, n_steps=tc.n_steps,
             batch_size=tc.batch_size(spe), n_epochs=tc.n_epochs, gamma=tc.gamma,
             gae_lambda=tc.gae_lambda, clip_range=tc.clip_range, ent_coef=tc.ent_coef,
             vf_coef=tc.vf_coef, max_grad_norm=tc.max_grad_norm, policy_kwargs=kw,
