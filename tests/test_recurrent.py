@@ -11,6 +11,7 @@ from train.cli import main
 from train.config.methods import method, method_of
 from train.config.settings import TrainConfig
 from train.learners.frameworks import load_policy
+from train.learners.process import training_threads
 from train.learners.sb3.checkpoint import MODEL, VECNORMALIZE
 from train.learners.sb3.trained import RecurrentTrainedPolicy
 from train.learners.sb3.training import train
@@ -20,6 +21,13 @@ from train.learners.sb3.vec_env import CoopPushVecEnv
 CFG = dict(task="circle", preset="pressure", max_cycles=24)
 TINY = dict(seed=2, timesteps=256, n_envs=2, n_steps=32, n_minibatches=2, n_epochs=2, eval_freq=128,
             eval_episodes=2, checkpoint_freq=128, net_arch=[16, 16], lstm_hidden_size=8)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One torch thread, as the trainings run (on a busy machine more threads stall the LSTM's passes)."""
+    with training_threads(1, 1):
+        yield
 
 
 def tiny(name, **kw):
@@ -77,6 +85,37 @@ def test_checkpoint_and_resume(runs):
     steps = [int(r.split(",")[0]) for r in rows[1:]]
     assert steps == sorted(steps) and steps[-1] >= 512
     assert [p.name for p in (d / "tb").iterdir()] == ["PPO_1"]  # the same TensorBoard run
+
+
+def test_lstm_policy_runs_sequences_as_sb3_contrib_does():
+    """LstmPolicy's one LSTM call per sequence gives sb3-contrib's outputs, states and gradients
+    (its loop over the steps) on the minibatches of a rollout with episode starts inside."""
+    import torch as th
+    from sb3_contrib.ppo_recurrent import MlpLstmPolicy
+
+    from train.learners.sb3.networks import LstmPolicy, policy_class, policy_kwargs
+    from train.learners.sb3.recurrent import RecurrentLeanPPO
+    from train.learners.sb3.venvs import build_training_venv
+
+    tc = tiny("centralized-lstm", n_envs=4)
+    venv0, venv = build_training_venv(make_config(**{**CFG, "max_cycles": 10}), tc, 3)
+    model = RecurrentLeanPPO(policy_class(venv0.layout, True), venv, n_steps=32, batch_size=40, n_epochs=1,
+                             policy_kwargs=policy_kwargs(tc, venv0.layout), device="cpu", seed=3)
+    assert isinstance(model.policy, LstmPolicy)
+    model.learn(128)
+    lstm, compared = model.policy.lstm_actor, 0
+    for batch in model.rollout_buffer.get(40):
+        x = model.policy.extract_features(batch.observations)
+        out = []
+        for run in (LstmPolicy._process_sequence, MlpLstmPolicy._process_sequence):
+            lstm.zero_grad()
+            y, (h, c) = run(x, batch.lstm_states.pi, batch.episode_starts, lstm)
+            (y.square().sum() + h.sum() + c.sum()).backward()
+            out.append([y.detach(), h.detach(), c.detach(), *(p.grad.clone() for p in lstm.parameters())])
+        for a, b in zip(*out):
+            th.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+        compared += bool(batch.episode_starts.any())
+    assert compared >= 2  # sb3-contrib took its loop on these
 
 
 def _predict_reference(d, mode, B, T):

@@ -13,7 +13,7 @@ world-frame pose and reference and the time, which the value does not depend on 
 already holds the errors and the reference in the object frame), and with them the actor learned
 far slower than ``shared``'s (docs/results.md, "The centralized critic").
 
-``recurrent`` runs use sb3-contrib's ``MlpLstmPolicy`` (:mod:`train.learners.sb3.recurrent`).
+``recurrent`` runs use sb3-contrib's ``MlpLstmPolicy`` (:class:`LstmPolicy`; :mod:`train.learners.sb3.recurrent`).
 
 :func:`policy_kwargs` is the one description of a run's network (from its training settings), used
 to train it, to rebuild it when a run is loaded (:func:`build_sb3_policy`) and in the rollout worker.
@@ -33,7 +33,7 @@ from torch import nn
 from train.config.settings import TrainConfig
 from train.learners.sb3.layout import SlotLayout
 
-__all__ = ["SliceExtractor", "CTDEPolicy", "ACTIVATION_MODULES", "policy_kwargs", "policy_class",
+__all__ = ["SliceExtractor", "CTDEPolicy", "LstmPolicy", "ACTIVATION_MODULES", "policy_kwargs", "policy_class",
            "build_sb3_policy"]
 
 #: the torch module of each activation name stored in config.json
@@ -114,6 +114,30 @@ class CTDEPolicy(ActorCriticPolicy):
         return data
 
 
+class LstmPolicy(MlpLstmPolicy):
+    """sb3-contrib's ``MlpLstmPolicy`` with the LSTM run over each whole sequence in one call.
+
+    sb3-contrib's recurrent rollout buffer cuts a minibatch into sequences at episode starts, so a
+    sequence starts an episode at its first step only; zeroing the initial state of those sequences
+    and running the LSTM over the sequence at once computes what sb3-contrib's ``_process_sequence``
+    computes with its loop over the steps (taken whenever a start is anywhere in the minibatch),
+    equal up to float32 rounding (``tests/test_recurrent.py``), in half the time (the updates of
+    ``centralized-lstm`` with the default recipe measured 1.9x faster on the 2-vCPU AMD EPYC). A
+    start later in a sequence (not from that buffer) goes through sb3-contrib's loop."""
+
+    @staticmethod
+    def _process_sequence(features: th.Tensor, lstm_states: tuple[th.Tensor, th.Tensor],
+                          episode_starts: th.Tensor, lstm: nn.LSTM) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        n_seq = lstm_states[0].shape[1]
+        starts = episode_starts.reshape((n_seq, -1))
+        if starts.shape[1] > 1 and bool(starts[:, 1:].any()):
+            return MlpLstmPolicy._process_sequence(features, lstm_states, episode_starts, lstm)
+        keep = (1.0 - starts[:, 0]).view(1, n_seq, 1)
+        sequence = features.reshape((n_seq, -1, lstm.input_size)).swapaxes(0, 1)
+        out, states = lstm(sequence, (keep * lstm_states[0], keep * lstm_states[1]))
+        return th.flatten(out.transpose(0, 1), start_dim=0, end_dim=1), states
+
+
 def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
     """The SB3 ``policy_kwargs`` of a run: separate actor and critic MLPs of ``tc.net_arch``, its
     activation and initial log standard deviation (and the CTDE actor's input size; with
@@ -129,9 +153,9 @@ def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
 
 def policy_class(layout: SlotLayout, recurrent: bool = False) -> type[ActorCriticPolicy]:
     """SB3's ``ActorCriticPolicy`` (SB3's ``"MlpPolicy"``), :class:`CTDEPolicy` for ``ctde``, or
-    with ``recurrent`` sb3-contrib's ``MlpLstmPolicy``."""
+    with ``recurrent`` :class:`LstmPolicy` (sb3-contrib's ``MlpLstmPolicy``)."""
     if recurrent:
-        return MlpLstmPolicy
+        return LstmPolicy
     return CTDEPolicy if layout.mode == "ctde" else ActorCriticPolicy
 
 

@@ -2,15 +2,17 @@
 
 A memoryless policy sees only the current errors; an LSTM can carry what the history tells about
 the unknown friction (as the planner's adaptation does, eq. 28). ``recurrent`` trains sb3-contrib's
-``RecurrentPPO("MlpLstmPolicy", ...)`` (:class:`RecurrentLeanPPO`) in ``shared`` mode (one LSTM
-policy for every finger, one LSTM state per finger) or ``centralized`` mode (one LSTM state per
-environment), with finger actions.
+``RecurrentPPO("MlpLstmPolicy", ...)`` (:class:`RecurrentLeanPPO`; the policy is
+:class:`train.learners.sb3.networks.LstmPolicy`) in ``shared`` mode (one LSTM policy for every
+finger, one LSTM state per finger) or ``centralized`` mode (one LSTM state per environment), with
+finger actions.
 
-The same as the MLP recipe: the training VecEnv stack (:func:`train.learners.sb3.venvs.build_training_venv`,
-with ``VecNormalize``), the PPO settings (``n_steps``, the minibatch size from ``n_minibatches``,
-``n_epochs``, the learning rate, ``gamma``, ``gae_lambda``, the clip range, the loss coefficients,
-gradient clipping), Adam with ``eps=1e-5``, the ``net_arch`` actor and critic MLPs with their
-``activation`` and ``log_std_init``, the evaluation, the checkpoints and resuming.
+The same as the MLP recipe: the training VecEnv stack
+(:func:`train.learners.sb3.venvs.build_training_venv`, with ``VecNormalize``), the PPO settings
+(``n_steps``, the minibatch size from ``n_minibatches``, ``n_epochs``, the learning rate, ``gamma``,
+``gae_lambda``, the clip range, the loss coefficients, gradient clipping), Adam with ``eps=1e-5``,
+the ``net_arch`` actor and critic MLPs with their ``activation`` and ``log_std_init``, the
+evaluation, the checkpoints and resuming.
 
 Not the same: the observation passes through an LSTM (``lstm_hidden_size`` units, one layer; the
 actor and the critic each have their own) before those MLPs, whose first layer therefore reads the
@@ -19,10 +21,11 @@ orthogonal initialisation covers the MLPs and the heads only). The update is sb3
 ``RecurrentPPO.train``: a minibatch is a contiguous stretch of the rollout in environment order
 (the rollout is rotated at a random index, not shuffled), cut into sequences at episode starts and
 environment boundaries, zero-padded and masked, and each sequence starts from the LSTM state
-stored when it was collected; ``fast_update`` (the written-out MLP update) and ``overlap`` (the
-rollout worker) do not apply and are refused, as are ``ctde`` (its critic has its own extractor),
-``residual`` and the wrench action. The rollout is sb3-contrib's ``collect_rollouts`` (a time-limit
-truncated slot is bootstrapped one forward pass at a time, not in one batched call as
+stored when it was collected (and runs through the LSTM in one call, ``LstmPolicy``, not in
+sb3-contrib's loop over its steps). ``fast_update`` (the written-out MLP update) and ``overlap``
+(the rollout worker) do not apply and are refused, as are ``ctde`` (its critic has its own
+extractor), ``residual`` and the wrench action. The rollout is sb3-contrib's ``collect_rollouts``
+(a time-limit truncated slot is bootstrapped one forward pass at a time, not in one batched call as
 :class:`train.learners.sb3.lean_ppo.LeanPPO` does).
 
 Execution: :class:`train.learners.sb3.trained.RecurrentTrainedPolicy` carries the actor's LSTM
