@@ -8,17 +8,20 @@
 #      of PROBES) on PROBE_TASKS, preset pressure, PROBE_SEEDS x PROBE_STEPS steps; one report per
 #      probe and task ($OUT/probes/NAME/TASK/report);
 #   3. win: finger-action policies without the planner (WIN_METHODS: `centralized` with the memory
-#      channels) on WIN_TASKS x WIN_PRESETS, WIN_SEEDS x WIN_STEPS steps; one report per cell
+#      channels, force weight 0.2 (the default) and 0.3) on WIN_TASKS x WIN_PRESETS, WIN_SEEDS x WIN_STEPS steps; one report per cell
 #      ($OUT/win/TASK-PRESET/report, learning curves against wall time included);
-#   4. memory: `centralized` and `shared`, with and without the memory channels, on circle/pressure,
-#      MEMORY_SEEDS x MEMORY_STEPS steps; one report ($OUT/memory/report);
+#   4. memory: MEMORY_METHODS (`centralized` and `shared` with and without the memory channels, and
+#      `centralized-lstm`, the recurrent policy) on circle/pressure, MEMORY_SEEDS x MEMORY_STEPS
+#      steps; one report ($OUT/memory/report);
 #   5. plot: tracking against force of every report (docs/results/long-tradeoff.png).
 # Environment: OUT (default runs/results-long), SEEDS (default 0..4), RESIDUAL_STEPS (default
 # 300000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0..4), PROBE_STEPS (default
 # 2000000), PROBES (names of part 2 from probe_args below; default shared-f0.5-mem), PROBE_TASKS
 # (default circle hold), WIN_TASKS (default circle figure8), WIN_PRESETS (default pressure paper),
-# WIN_SEEDS (default 0..4), WIN_STEPS (default 3000000), WIN_METHODS (default centralized-mem),
-# MEMORY_SEEDS (default 0..4), MEMORY_STEPS (default 500000), PARTS (default
+# WIN_SEEDS (default 0..4), WIN_STEPS (default 3000000), WIN_METHODS (default
+# "centralized-mem centralized-f0.3-mem"),
+# MEMORY_SEEDS (default 0..4), MEMORY_STEPS (default 500000), MEMORY_METHODS (default
+# "centralized centralized-mem centralized-lstm shared shared-mem"), PARTS (default
 # "residual probes win memory plot"). A run whose directory already holds its steps is not trained
 # again. Each part's start and end: $OUT/times.log.
 set -euo pipefail
@@ -33,9 +36,10 @@ WIN_STEPS=${WIN_STEPS:-3000000}
 read -r -a WIN_SEEDS <<< "${WIN_SEEDS:-0 1 2 3 4}"
 read -r -a WIN_TASKS <<< "${WIN_TASKS:-circle figure8}"
 read -r -a WIN_PRESETS <<< "${WIN_PRESETS:-pressure paper}"
-read -r -a WIN_METHODS <<< "${WIN_METHODS:-centralized-mem}"
+read -r -a WIN_METHODS <<< "${WIN_METHODS:-centralized-mem centralized-f0.3-mem}"
 MEMORY_STEPS=${MEMORY_STEPS:-500000}
 read -r -a MEMORY_SEEDS <<< "${MEMORY_SEEDS:-0 1 2 3 4}"
+read -r -a MEMORY_METHODS <<< "${MEMORY_METHODS:-centralized centralized-mem centralized-lstm shared shared-mem}"
 read -r -a TASKS <<< "${TASKS:-circle hold}"
 read -r -a PARTS <<< "${PARTS:-residual probes win memory plot}"
 MEMORY='{"integral_tau": 0.5, "last_force": true}'
@@ -49,8 +53,10 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     centralized-mem) ARGS=(--mode centralized --memory "$MEMORY") ;;
     centralized-f0.3-mem) ARGS=(--mode centralized --force-weight 0.3 --memory "$MEMORY") ;;
     centralized) ARGS=(--mode centralized) ;;
+    centralized-lstm) ARGS=(--method centralized-lstm) ;;
+    shared-lstm) ARGS=(--method shared-lstm) ;;
     *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \
-         "centralized-mem centralized-f0.3-mem centralized)" >&2; return 1 ;;
+         "centralized-mem centralized-f0.3-mem centralized centralized-lstm shared-lstm)" >&2; return 1 ;;
   esac
 }
 read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem}"
@@ -109,7 +115,7 @@ if has win; then
 fi
 if has memory; then
   log "start memory (seeds ${MEMORY_SEEDS[*]}, $MEMORY_STEPS steps)"
-  for name in centralized centralized-mem shared shared-mem; do
+  for name in "${MEMORY_METHODS[@]}"; do
     probe_args "$name"
     for s in "${MEMORY_SEEDS[@]}"; do
       train "$OUT/memory/$name-s$s" "$MEMORY_STEPS" "${ARGS[@]}" --task circle --preset pressure \

@@ -37,7 +37,7 @@ def sandbox(tmp_path):
 def test_script_parses_and_names_exist():
     assert subprocess.run(["bash", "-n", str(SCRIPT)]).returncode == 0
     text = SCRIPT.read_text()
-    assert set(re.findall(r"--method (\S+)", text)) <= set(METHODS)
+    assert set(re.findall(r"--method ([A-Za-z0-9._-]+)", text)) <= set(METHODS)
     assert set(re.search(r"\$\{TASKS:-([^}]*)\}", text).group(1).split()) <= set(TASKS)
 
 
@@ -83,7 +83,7 @@ def test_win_part_trains_every_cell_with_memory_then_compares_each(sandbox):
     root, run = sandbox
     out = root / "out"
     calls = run(OUT=str(out), PARTS="win", WIN_SEEDS="0 1", WIN_STEPS="8192", WIN_TASKS="figure8",
-                WIN_PRESETS="pressure paper")
+                WIN_PRESETS="pressure paper", WIN_METHODS="centralized-mem")
     assert [c[0] for c in calls] == ["train", "train", "compare"] * 2
     first = calls[0]
     assert first[first.index("--mode") + 1] == "centralized" and "--memory" in first
@@ -97,8 +97,9 @@ def test_memory_part_trains_both_modes_with_and_without_memory(sandbox):
     root, run = sandbox
     calls = run(OUT=str(root / "out"), PARTS="memory", MEMORY_SEEDS="3", MEMORY_STEPS="8192")
     trains = [c for c in calls if c[0] == "train"]
-    assert [(c[c.index("--mode") + 1], "--memory" in c) for c in trains] == [
-        ("centralized", False), ("centralized", True), ("shared", False), ("shared", True)]
+    assert [(c[c.index("--mode") + 1] if "--mode" in c else c[c.index("--method") + 1], "--memory" in c)
+            for c in trains] == [("centralized", False), ("centralized", True), ("centralized-lstm", False),
+                                 ("shared", False), ("shared", True)]
     assert all(c[c.index("--eval-freq") + 1] == "4096" for c in trains) and calls[-1][0] == "compare"
 
 
