@@ -219,3 +219,25 @@ def test_a_run_trained_with_memory_loads_and_acts_on_the_memory_layout(tmp_path,
     obs = core.reset(seed=0)
     actions = policy.act_batch(obs, core.state())
     assert obs.shape == (2, N, MEM_OBS) and actions.shape == (2, N, 2) and np.all(np.abs(actions) <= 1)
+
+
+def test_compare_evaluates_runs_with_and_without_memory_on_the_same_episodes(tmp_path) -> None:
+    """A run with the channels and one without, in one comparison: each observes its own layout,
+    the one without scores as it does alone, and the labels tell them apart."""
+    import json
+
+    from train.config.settings import TrainConfig
+    from train.learners.sb3.training import train
+    from train.reports.compare import compare
+
+    tc = TrainConfig(mode="centralized", seed=1, timesteps=256, n_envs=2, n_steps=64, n_minibatches=2, n_epochs=1,
+                     eval_freq=0, checkpoint_freq=256, net_arch=[8, 8])
+    for name, memory in (("mem", MEMORY), ("plain", None)):
+        train(make_config(task="circle", max_cycles=40, memory=memory), tc, tmp_path / name, progress_bar=False,
+              verbose=0)
+    both = compare([tmp_path / "mem", tmp_path / "plain"], tmp_path / "both", episodes=2, n_boot=50, verbose=False)
+    alone = compare([tmp_path / "plain"], tmp_path / "alone", episodes=2, n_boot=50, verbose=False)
+    assert set(both["aggregates"]) == {"baseline", "centralized-mem", "centralized"}
+    assert both["aggregates"]["centralized"] == alone["aggregates"]["centralized"]
+    rows = json.loads((tmp_path / "both" / "results.json").read_text())["runs"]
+    assert [r["method"] for r in rows] == ["centralized-mem", "centralized"]

@@ -3,9 +3,10 @@
 Runs (directories of ``coop-push train`` or ``coop-push rllib``, loaded through
 :func:`train.learners.frameworks.load_policy`) are grouped into methods by their name in reports
 (:attr:`train.runs.run_dir.Run.label`: the method's one name, with ``-fW`` for a non-default force
-weight); the runs of a method are its training seeds. Every run and every analytic policy is
-evaluated by :func:`train.evaluation.protocol.evaluate_policy_on_seeds` on the same episodes
-(:func:`train.config.seeds.evaluation_seeds`), and summarised with the statistics of
+weight and ``-mem`` for memory channels); the runs of a method are its training seeds. Every run and
+every analytic policy is evaluated by :func:`train.evaluation.protocol.evaluate_policy_on_seeds` on
+the same episodes (:func:`train.config.seeds.evaluation_seeds`; a run with other memory channels than
+the first run's observes its own, :meth:`_Comparison.run_config`), and summarised with the statistics of
 :mod:`train.evaluation.statistics` (IQM, stratified bootstrap, probability of improvement).
 
 Files in the output directory: ``report.md`` (:func:`train.reports.tables.report_markdown`),
@@ -119,10 +120,19 @@ class _Comparison:
         for run in self.runs:
             self.log(f"[compare] evaluating {run.label} run {run.path} on {len(seeds)} episodes ({split} split)")
             policy = policy_source(run.path, ignore_reward=s.allow_reward_difference)  # refuses another env
-            res = evaluate_policy_on_seeds(policy, self.config, seeds, traces=traces, options=opts)
+            res = evaluate_policy_on_seeds(policy, self.run_config(run), seeds, traces=traces, options=opts)
             found.setdefault(run.label, []).append((str(run.path), res["episodes"], res["traces"]))
             per_run.append(res["episodes"])
         return found, per_run
+
+    def run_config(self, run: Run) -> EnvConfig:
+        """The configuration ``run`` is evaluated in: the comparison's, with the run's own memory
+        channels (they add to what the policy observes; the task, physics, reward and episodes are
+        the comparison's), so runs with and without memory compare on the same episodes."""
+        own = run.meta["env_config"].get("memory")
+        if json.dumps(own, sort_keys=True) == json.dumps(self.config.to_dict().get("memory"), sort_keys=True):
+            return self.config
+        return make_config(**{**self.config.to_dict(), "memory": own})
 
     def level(self, name: str, key: tuple[int, int]) -> dict[str, float]:
         """The mean metrics of analytic policy ``name`` on the validation episodes ``key`` =
