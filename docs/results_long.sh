@@ -130,7 +130,7 @@ if has plot; then
   reports=()
   for task in "${TASKS[@]}"; do reports+=("$OUT/$task-pressure/report"); done
   for name in "${PROBES[@]}"; do
-    for task in "${PROBE_TASKS[@]}"; do reports+=("$name=$OUT/probes/$name/$task/report"); done
+    for task in "${PROBE_TASKS[@]}"; do reports+=("probes=$OUT/probes/$name/$task/report"); done
   done
   for task in "${WIN_TASKS[@]}"; do
     for preset in "${WIN_PRESETS[@]}"; do reports+=("$OUT/win/$task-$preset/report"); done
@@ -138,5 +138,6 @@ if has plot; then
   reports+=("$OUT/memory/report")
   existing=()
   for r in "${reports[@]}"; do [ -f "${r#*=}/results.json" ] && existing+=("$r"); done
+  if [ ${#existing[@]} -eq 0 ]; then echo "plot: no report under $OUT yet" >&2; exit 1; fi
   python docs/results_long_plot.py --out docs/results/long-tradeoff.png "${existing[@]}"
 fi

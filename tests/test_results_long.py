@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -159,3 +160,17 @@ def test_plot_script_labels_reports_and_prints_the_table(tmp_path, capsys):
     assert lines[3].startswith("| `circle` | named: ppo-shared |")
     with pytest.raises(ValueError, match="results.json"):
         results_long_plot.read_reports([str(tmp_path)])
+
+
+def test_plot_part_draws_the_reports_that_exist_and_fails_without_any(sandbox):
+    root, run = sandbox
+    shutil.copy(ROOT / "docs" / "results_long_plot.py", root / "docs" / "results_long_plot.py")
+    out = root / "out"
+    (root / "calls.log").touch()  # the plot part calls no coop-push
+    with pytest.raises(subprocess.CalledProcessError):
+        run(OUT=str(out), PARTS="plot")
+    for rel, task in (("hold-pressure/report", "hold"), ("probes/shared-f0.5-mem/circle/report", "circle")):
+        (out / rel).mkdir(parents=True)
+        (out / rel / "results.json").write_text(json.dumps(_results(task, "m", 0.3, 6.0)))
+    run(OUT=str(out), PARTS="plot")
+    assert (root / "docs" / "results" / "long-tradeoff.png").read_bytes()[:4] == b"\x89PNG"
