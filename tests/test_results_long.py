@@ -174,3 +174,15 @@ def test_plot_part_draws_the_reports_that_exist_and_fails_without_any(sandbox):
         (out / rel / "results.json").write_text(json.dumps(_results(task, "m", 0.3, 6.0)))
     run(OUT=str(out), PARTS="plot")
     assert (root / "docs" / "results" / "long-tradeoff.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_tradeoff_points_keep_presets_of_one_task_apart():
+    paper = _results("circle", "m", 0.2, 5.5)
+    paper["env_config"]["preset"] = "paper"
+    pressure = _results("circle", "m", 0.2, 5.5)
+    pressure["env_config"]["preset"] = "pressure"
+    pressure["aggregates"]["oracle"] = _agg(0.4, 6.0)
+    pts = tradeoff_points([("a", paper), ("b", pressure)])
+    assert list(pts) == ["circle/paper", "circle/pressure"]  # each against its own oracle
+    assert pts["circle/paper"]["a: m"]["id"]["force_ratio"] == pytest.approx(1.1)
+    assert pts["circle/pressure"]["b: m"]["id"]["force_ratio"] == pytest.approx(5.5 / 6)

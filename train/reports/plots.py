@@ -146,11 +146,12 @@ def force_error_axes(ax: Any, oracle_force: float, planner_err_cm: float, force_
 
 
 def tradeoff_points(reports: list[tuple[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:
-    """Per task, the points of :func:`tradeoff_plot` from comparison reports (``(label,
+    """Per cell, the points of :func:`tradeoff_plot` from comparison reports (``(label,
     results.json)``; a learned method is shown as ``label: method``, the analytic ones once per
-    task from its first report): ``task -> name -> {split: {"force", "err", "err_ratio",
-    "force_ratio"}}`` with IQMs (force in N, error in cm), ``split`` ``id`` and, where the report
-    has it, ``ood``; the ratios are to the planner's error and the oracle's force on that split."""
+    cell from its first report): ``cell -> name -> {split: {"force", "err", "err_ratio",
+    "force_ratio"}}``, a cell being ``TASK/PRESET`` (``TASK`` for a report without a preset), with
+    IQMs (force in N, error in cm), ``split`` ``id`` and, where the report has it, ``ood``; the
+    ratios are to the planner's error and the oracle's force on that split."""
     if not reports:
         raise ValueError("reports must name at least one comparison report, got none")
     out: dict[str, dict[str, dict[str, Any]]] = {}
@@ -165,7 +166,8 @@ def tradeoff_points(reports: list[tuple[str, dict[str, Any]]]) -> dict[str, dict
         splits = {"id": res["aggregates"]}
         if "ood" in res:
             splits["ood"] = res["ood"]["aggregates"]
-        task = out.setdefault(res["env_config"]["task"], {})
+        cfg = res["env_config"]
+        task = out.setdefault(cfg["task"] + (f"/{cfg['preset']}" if cfg.get("preset") else ""), {})
         for name in res["aggregates"]:
             key = name if name in TRADEOFF_POINTS else f"{label}: {name}"
             if name in TRADEOFF_POINTS and name in task:
@@ -182,9 +184,10 @@ def tradeoff_points(reports: list[tuple[str, dict[str, Any]]]) -> dict[str, dict
 def tradeoff_plot(path: str | Path, reports: list[tuple[str, dict[str, Any]]],
                   force_tolerance: float = 0.1) -> dict[str, dict[str, dict[str, Any]]]:
     """Tracking against force (RMS position error over mean max normal force, the paper's objective,
-    eq. 2), one panel per task, of the comparison ``reports`` (:func:`tradeoff_points`): filled
-    markers the preset's friction, hollow the held-out friction, joined by a dotted line; shaded the
-    forces within ``force_tolerance`` of the oracle's, dotted the planner's error. Returns the points."""
+    eq. 2), one panel per task and preset (three to a row), of the comparison ``reports``
+    (:func:`tradeoff_points`): filled markers the preset's friction, hollow the held-out friction,
+    joined by a dotted line; shaded the forces within ``force_tolerance`` of the oracle's, dotted
+    the planner's error. Returns the points."""
     if not isinstance(force_tolerance, (int, float)) or not 0 <= force_tolerance < 1:
         raise ValueError(f"force_tolerance must be a number in [0, 1), got {force_tolerance!r}")
     points = tradeoff_points(reports)
@@ -193,9 +196,13 @@ def tradeoff_plot(path: str | Path, reports: list[tuple[str, dict[str, Any]]],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(points), figsize=(6.2 * len(points), 4.6), squeeze=False)
+    cols = min(3, len(points))
+    rows = -(-len(points) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 4.6 * rows), squeeze=False)
+    for ax in axes.flat[len(points):]:
+        ax.set_visible(False)
     cmap = plt.get_cmap("tab10")
-    for ax, (task, by_name) in zip(axes[0], points.items(), strict=True):
+    for ax, (task, by_name) in zip(axes.flat, points.items()):
         for i, (name, splits) in enumerate(by_name.items()):
             color = "k" if name in TRADEOFF_POINTS else cmap(i % 10)
             marker = {"baseline": "s", "oracle": "*"}.get(name, "o")
@@ -205,7 +212,7 @@ def tradeoff_plot(path: str | Path, reports: list[tuple[str, dict[str, Any]]],
                 ax.plot([splits["id"]["force"], splits["ood"]["force"]],
                         [splits["id"]["err"], splits["ood"]["err"]], ":", color=color, lw=0.8)
         force_error_axes(ax, by_name["oracle"]["id"]["force"], by_name["baseline"]["id"]["err"], force_tolerance,
-                         f"task {task} (filled: training friction, hollow: held-out; shaded: within "
+                         f"{task} (filled: training friction, hollow: held-out;\nshaded: within "
                          f"{100 * force_tolerance:.0f} % of the oracle's force)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
