@@ -38,7 +38,7 @@ from train.reports.marl_eval import MARL_EVAL_ENV, marl_eval_layout, marl_eval_r
 from train.reports.plots import comparison_plots
 from train.reports.tables import POI_METRICS, report_markdown
 from train.runs.logs import read_eval_log
-from train.runs.run_dir import Run, read_run
+from train.runs.run_dir import Run, config_diff, read_run
 
 __all__ = ["CompareSettings", "compare"]
 
@@ -129,10 +129,10 @@ class _Comparison:
         """The configuration ``run`` is evaluated in: the comparison's, with the run's own memory
         channels (they add to what the policy observes; the task, physics, reward and episodes are
         the comparison's), so runs with and without memory compare on the same episodes."""
-        own = run.meta["env_config"].get("memory")
-        if json.dumps(own, sort_keys=True) == json.dumps(self.config.to_dict().get("memory"), sort_keys=True):
+        saved, asked = run.meta["env_config"], self.config.to_dict()
+        if "memory" not in config_diff(saved, asked):
             return self.config
-        return make_config(**{**self.config.to_dict(), "memory": own})
+        return make_config(**{**asked, "memory": saved.get("memory")})
 
     def level(self, name: str, key: tuple[int, int]) -> dict[str, float]:
         """The mean metrics of analytic policy ``name`` on the validation episodes ``key`` =

@@ -153,7 +153,8 @@ def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
 
 def policy_class(layout: SlotLayout, recurrent: bool = False) -> type[ActorCriticPolicy]:
     """SB3's ``ActorCriticPolicy`` (SB3's ``"MlpPolicy"``), :class:`CTDEPolicy` for ``ctde``, or
-    with ``recurrent`` :class:`LstmPolicy` (sb3-contrib's ``MlpLstmPolicy``)."""
+    with ``recurrent`` :class:`LstmPolicy` (sb3-contrib's ``MlpLstmPolicy``; the modes it runs in,
+    ``RECURRENT_MODES``, are checked once, by :meth:`TrainConfig.validate`)."""
     if recurrent:
         return LstmPolicy
     return CTDEPolicy if layout.mode == "ctde" else ActorCriticPolicy
