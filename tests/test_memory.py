@@ -5,6 +5,7 @@ the episode, and present in every view with the spaces' shapes."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -221,23 +222,66 @@ def test_a_run_trained_with_memory_loads_and_acts_on_the_memory_layout(tmp_path,
     assert obs.shape == (2, N, MEM_OBS) and actions.shape == (2, N, 2) and np.all(np.abs(actions) <= 1)
 
 
-def test_compare_evaluates_runs_with_and_without_memory_on_the_same_episodes(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def memory_runs(tmp_path_factory):
+    """Two tiny centralized runs on circle: "mem" with the channels, "plain" without."""
+    from train.config.settings import TrainConfig
+    from train.learners.sb3.training import train
+
+    root = tmp_path_factory.mktemp("memory-runs")
+    tc = TrainConfig(mode="centralized", seed=1, timesteps=256, n_envs=2, n_steps=64, n_minibatches=2, n_epochs=1,
+                     eval_freq=0, checkpoint_freq=256, net_arch=[8, 8])
+    for name, memory in (("mem", MEMORY), ("plain", None)):
+        train(make_config(task="circle", max_cycles=40, memory=memory), tc, root / name, progress_bar=False,
+              verbose=0)
+    return root
+
+
+def test_compare_evaluates_runs_with_and_without_memory_on_the_same_episodes(memory_runs, tmp_path) -> None:
     """A run with the channels and one without, in one comparison: each observes its own layout,
     the one without scores as it does alone, and the labels tell them apart."""
     import json
 
-    from train.config.settings import TrainConfig
-    from train.learners.sb3.training import train
     from train.reports.compare import compare
 
-    tc = TrainConfig(mode="centralized", seed=1, timesteps=256, n_envs=2, n_steps=64, n_minibatches=2, n_epochs=1,
-                     eval_freq=0, checkpoint_freq=256, net_arch=[8, 8])
-    for name, memory in (("mem", MEMORY), ("plain", None)):
-        train(make_config(task="circle", max_cycles=40, memory=memory), tc, tmp_path / name, progress_bar=False,
-              verbose=0)
-    both = compare([tmp_path / "mem", tmp_path / "plain"], tmp_path / "both", episodes=2, n_boot=50, verbose=False)
-    alone = compare([tmp_path / "plain"], tmp_path / "alone", episodes=2, n_boot=50, verbose=False)
+    both = compare([memory_runs / "mem", memory_runs / "plain"], tmp_path / "both", episodes=2, n_boot=50,
+                   verbose=False)
+    alone = compare([memory_runs / "plain"], tmp_path / "alone", episodes=2, n_boot=50, verbose=False)
     assert set(both["aggregates"]) == {"baseline", "centralized-mem", "centralized"}
     assert both["aggregates"]["centralized"] == alone["aggregates"]["centralized"]
     rows = json.loads((tmp_path / "both" / "results.json").read_text())["runs"]
     assert [r["method"] for r in rows] == ["centralized-mem", "centralized"]
+
+
+def test_evaluate_takes_runs_with_and_without_memory_in_one_call(memory_runs, capsys) -> None:
+    """``coop-push evaluate`` evaluates each run with its own memory channels on the same episodes
+    (before, the second run was refused as trained on another env config)."""
+    import json
+
+    from train.cli import main
+
+    def results(*policies: str) -> dict:
+        assert main(["evaluate", "--policy", *policies, "--episodes", "2", "--json"]) == 0
+        return json.loads(capsys.readouterr().out)["results"]
+
+    mem, plain = str(memory_runs / "mem"), str(memory_runs / "plain")
+    together = results("baseline", mem, plain)
+    assert set(together) == {"baseline", "mem", "plain"}
+    assert together["plain"] == results(plain)["plain"]
+    assert together["mem"] == results(mem)["mem"]
+
+
+def test_evaluation_config_takes_only_the_runs_memory() -> None:
+    """The run's memory channels replace the asked ones; every other option stays the asked one
+    (check_env_config still refuses a run trained on another task)."""
+    from train.runs.run_dir import Run, check_env_config, evaluation_config
+
+    run = Run(path=Path("r"), meta={"env_config": make_config(task="figure8", memory=MEMORY).to_dict()},
+              checkpoint=Path("r"))
+    asked = make_config(task="circle")
+    got = evaluation_config(run, asked)
+    assert got.task == "circle" and got.memory == make_config(memory=MEMORY).memory
+    same = make_config(task="figure8", memory=MEMORY)
+    assert evaluation_config(run, same) is same
+    with pytest.raises(ValueError, match="task"):
+        check_env_config(run, got)

@@ -20,7 +20,7 @@ from train.evaluation.splits import SPLITS, split_options
 from train.evaluation.statistics import aggregate, generalisation_gap
 from train.learners.frameworks import policy_source
 from train.reports.tables import format_gap_table, format_table
-from train.runs.run_dir import read_run
+from train.runs.run_dir import evaluation_config, read_run
 
 __all__ = ["add_arguments", "run"]
 
@@ -70,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
                 name = Path(p).name if p not in POLICY_NAMES else p
                 print(f"evaluating {name} on {len(seeds)} episodes ({sp} split) ...", file=sys.stderr,
                       flush=True)
-                eps = evaluate_policy_on_seeds(policy_source(p), cfg, seeds, traces=False,
+                own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
+                eps = evaluate_policy_on_seeds(policy_source(p), own, seeds, traces=False,
                                                options=opts)["episodes"]
                 by_split[sp][name] = aggregate(eps)
                 rows += [{"policy": name, "split": sp, **e} for e in eps]

@@ -6,8 +6,8 @@ Runs (directories of ``coop-push train`` or ``coop-push rllib``, loaded through
 weight and ``-mem`` for memory channels); the runs of a method are its training seeds. Every run and
 every analytic policy is evaluated by :func:`train.evaluation.protocol.evaluate_policy_on_seeds` on
 the same episodes (:func:`train.config.seeds.evaluation_seeds`; a run with other memory channels than
-the first run's observes its own, :meth:`_Comparison.run_config`), and summarised with the statistics of
-:mod:`train.evaluation.statistics` (IQM, stratified bootstrap, probability of improvement).
+the first run's observes its own, :func:`train.runs.run_dir.evaluation_config`), and summarised with the
+statistics of :mod:`train.evaluation.statistics` (IQM, stratified bootstrap, probability of improvement).
 
 Files in the output directory: ``report.md`` (:func:`train.reports.tables.report_markdown`),
 ``results.json`` (aggregates), ``episodes.csv`` (per-episode metrics), ``marl_eval.json``
@@ -38,7 +38,7 @@ from train.reports.marl_eval import MARL_EVAL_ENV, marl_eval_layout, marl_eval_r
 from train.reports.plots import comparison_plots
 from train.reports.tables import POI_METRICS, report_markdown
 from train.runs.logs import read_eval_log
-from train.runs.run_dir import Run, config_diff, read_run
+from train.runs.run_dir import Run, evaluation_config, read_run
 
 __all__ = ["CompareSettings", "compare"]
 
@@ -120,19 +120,11 @@ class _Comparison:
         for run in self.runs:
             self.log(f"[compare] evaluating {run.label} run {run.path} on {len(seeds)} episodes ({split} split)")
             policy = policy_source(run.path, ignore_reward=s.allow_reward_difference)  # refuses another env
-            res = evaluate_policy_on_seeds(policy, self.run_config(run), seeds, traces=traces, options=opts)
+            res = evaluate_policy_on_seeds(policy, evaluation_config(run, self.config), seeds, traces=traces,
+                                           options=opts)
             found.setdefault(run.label, []).append((str(run.path), res["episodes"], res["traces"]))
             per_run.append(res["episodes"])
         return found, per_run
-
-    def run_config(self, run: Run) -> EnvConfig:
-        """The configuration ``run`` is evaluated in: the comparison's, with the run's own memory
-        channels (they add to what the policy observes; the task, physics, reward and episodes are
-        the comparison's), so runs with and without memory compare on the same episodes."""
-        saved, asked = run.meta["env_config"], self.config.to_dict()
-        if "memory" not in config_diff(saved, asked):
-            return self.config
-        return make_config(**{**asked, "memory": saved.get("memory")})
 
     def level(self, name: str, key: tuple[int, int]) -> dict[str, float]:
         """The mean metrics of analytic policy ``name`` on the validation episodes ``key`` =

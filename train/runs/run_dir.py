@@ -38,6 +38,7 @@ from train.runs.benchmarl import CHECKPOINTS, CONFIG_PKL, experiment_folder, exp
 from train.runs.checkpoint import is_run_dir, latest
 
 __all__ = ["Run", "read_run", "resume_run", "new_meta", "versions", "config_diff", "check_env_config",
+           "OBSERVATION_OPTIONS", "evaluation_config",
            "default_run_dir", "IGNORED_CONFIG_KEYS"]
 
 #: configuration keys that do not change the task (ignored when comparing configurations)
@@ -158,6 +159,20 @@ def config_diff(a: dict[str, Any], b: dict[str, Any], ignore: tuple[str, ...] = 
     a, b = _normalise_config(a), _normalise_config(b)
     return sorted(k for k in set(a) | set(b)
                   if k not in ignore and not _same(a.get(k), b.get(k)))
+
+
+#: env options that only add to what a policy observes (the task, physics, reward and episodes do
+#: not depend on them): a run is evaluated with its own (:func:`evaluation_config`)
+OBSERVATION_OPTIONS: tuple[str, ...] = ("memory",)
+
+
+def evaluation_config(run: Run, config: EnvConfig) -> EnvConfig:
+    """The configuration ``run`` is evaluated in beside other policies: ``config``, with the run's
+    own :data:`OBSERVATION_OPTIONS` (memory channels), so that runs with and without them are
+    evaluated on the same episodes; any other difference is left to :func:`check_env_config`."""
+    saved, asked = run.meta["env_config"], config.to_dict()
+    own = {k: saved.get(k) for k in config_diff(saved, asked) if k in OBSERVATION_OPTIONS}
+    return make_config(**{**asked, **own}) if own else config
 
 
 def check_env_config(run: Run, config: EnvConfig | None, ignore_reward: bool = False) -> EnvConfig:
