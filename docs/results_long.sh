@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Reproduces "Per-agent policies at a longer budget" of docs/results.md (plain `coop-push train`
 # chains, one training at a time; no Ray needed):
-#   1. residual: `shared-residual` (per-finger policy on top of the planner) on TASKS, preset
-#      pressure, SEEDS training seeds x RESIDUAL_STEPS steps each; then per task the comparison
-#      report with the planner and the oracle, held-out split included ($OUT/TASK-pressure/report);
+#   1. residual: `shared-residual` (per-finger policy on top of the planner) in each variant of
+#      RESIDUALS (default: the method's defaults; std2: --log-std-init -2.0, a third of the default
+#      exploration noise) on TASKS, preset pressure, SEEDS training seeds x RESIDUAL_STEPS steps
+#      each; then per variant and task the comparison report with the planner and the oracle,
+#      held-out split included ($OUT/TASK-pressure/report, $OUT/TASK-pressure-std2/report);
 #   2. probes: per-agent policies without the planner (`shared`, force weight and memory channels
 #      of PROBES) on PROBE_TASKS, preset pressure, PROBE_SEEDS x PROBE_STEPS steps; one report per
 #      probe and task ($OUT/probes/NAME/TASK/report);
@@ -15,7 +17,7 @@
 #      steps; one report ($OUT/memory/report);
 #   5. plot: tracking against force of every report (docs/results/long-tradeoff.png).
 # Environment: OUT (default runs/results-long), SEEDS (default 0..4), RESIDUAL_STEPS (default
-# 300000), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0..4), PROBE_STEPS (default
+# 300000), RESIDUALS (default "default std2"), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0..4), PROBE_STEPS (default
 # 2000000), PROBES (names of part 2 from probe_args below; default shared-f0.5-mem), PROBE_TASKS
 # (default circle hold), WIN_TASKS (default circle figure8), WIN_PRESETS (default pressure paper),
 # WIN_SEEDS (default 0..4), WIN_STEPS (default 3000000), WIN_METHODS (default
@@ -42,6 +44,14 @@ read -r -a MEMORY_SEEDS <<< "${MEMORY_SEEDS:-0 1 2 3 4}"
 read -r -a MEMORY_METHODS <<< "${MEMORY_METHODS:-centralized centralized-mem centralized-lstm shared shared-mem}"
 read -r -a TASKS <<< "${TASKS:-circle hold}"
 read -r -a PARTS <<< "${PARTS:-residual probes win memory plot}"
+read -r -a RESIDUALS <<< "${RESIDUALS:-default std2}"
+residual_args() {  # residual_args NAME: the extra training flags of residual variant NAME (ARGS), its suffix (SUFFIX)
+  case "$1" in
+    default) ARGS=(); SUFFIX="" ;;
+    std2) ARGS=(--log-std-init -2.0); SUFFIX="-std2" ;;
+    *) echo "unknown residual variant $1 (known: default std2)" >&2; return 1 ;;
+  esac
+}
 MEMORY='{"integral_tau": 0.5, "last_force": true}'
 probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
   case "$1" in
@@ -70,15 +80,19 @@ train() {  # train DIR STEPS FLAGS...: train unless DIR already holds STEPS step
   coop-push train "$@" --timesteps "$steps" --out "$dir" --quiet
 }
 if has residual; then
-  for task in "${TASKS[@]}"; do
-    log "start residual $task (seeds ${SEEDS[*]}, $RESIDUAL_STEPS steps)"
-    for s in "${SEEDS[@]}"; do
-      train "$OUT/$task-pressure/shared-residual-s$s" "$RESIDUAL_STEPS" --method shared-residual \
-          --task "$task" --preset pressure --seed "$s" --eval-freq $((RESIDUAL_STEPS / 2))
+  for variant in "${RESIDUALS[@]}"; do
+    residual_args "$variant"
+    for task in "${TASKS[@]}"; do
+      dir="$OUT/$task-pressure$SUFFIX"
+      log "start residual $variant $task (seeds ${SEEDS[*]}, $RESIDUAL_STEPS steps)"
+      for s in "${SEEDS[@]}"; do
+        train "$dir/shared-residual-s$s" "$RESIDUAL_STEPS" --method shared-residual "${ARGS[@]}" \
+            --task "$task" --preset pressure --seed "$s" --eval-freq $((RESIDUAL_STEPS / 2))
+      done
+      coop-push compare "$dir"/shared-residual-s* --analytic oracle --split both --episodes 32 \
+          --out "$dir/report"
+      log "end residual $variant $task"
     done
-    coop-push compare "$OUT/$task-pressure"/shared-residual-s* --analytic oracle --split both \
-        --episodes 32 --out "$OUT/$task-pressure/report"
-    log "end residual $task"
   done
 fi
 if has probes; then
@@ -128,7 +142,10 @@ if has memory; then
 fi
 if has plot; then
   reports=()
-  for task in "${TASKS[@]}"; do reports+=("$OUT/$task-pressure/report"); done
+  for variant in "${RESIDUALS[@]}"; do
+    residual_args "$variant"
+    for task in "${TASKS[@]}"; do reports+=("$OUT/$task-pressure$SUFFIX/report"); done
+  done
   for name in "${PROBES[@]}"; do
     for task in "${PROBE_TASKS[@]}"; do reports+=("probes=$OUT/probes/$name/$task/report"); done
   done

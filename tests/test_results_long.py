@@ -48,7 +48,7 @@ def test_residual_part_trains_each_seed_then_compares_and_skips_finished_runs(sa
     done = out / "hold-pressure" / "shared-residual-s1"
     done.mkdir(parents=True)
     (done / "config.json").write_text(json.dumps({"timesteps_done": 4096}))
-    calls = run(OUT=str(out), PARTS="residual", SEEDS="0 1", RESIDUAL_STEPS="4096")
+    calls = run(OUT=str(out), PARTS="residual", RESIDUALS="default", SEEDS="0 1", RESIDUAL_STEPS="4096")
     assert [c[0] for c in calls] == ["train", "train", "compare", "train", "compare"]
     for c, (task, seed) in zip((calls[0], calls[1], calls[3]), (("circle", 0), ("circle", 1), ("hold", 0)),
                                strict=True):
@@ -59,7 +59,22 @@ def test_residual_part_trains_each_seed_then_compares_and_skips_finished_runs(sa
     compare = calls[4]
     assert compare[compare.index("--split") + 1] == "both" and "oracle" in compare
     log = (out / "times.log").read_text()
-    assert "start residual circle" in log and "end residual hold" in log
+    assert "start residual default circle" in log and "end residual default hold" in log
+    assert "--log-std-init" not in sum(calls, [])
+
+
+def test_residual_variants_get_their_flags_and_their_own_directories(sandbox):
+    root, run = sandbox
+    out = root / "out"
+    calls = run(OUT=str(out), PARTS="residual", SEEDS="3", RESIDUAL_STEPS="4096", TASKS="circle")
+    assert [c[0] for c in calls] == ["train", "compare", "train", "compare"]  # default, then std2
+    quiet, compare = calls[2], calls[3]
+    assert quiet[quiet.index("--log-std-init") + 1] == "-2.0"
+    assert quiet[quiet.index("--out") + 1] == f"{out}/circle-pressure-std2/shared-residual-s3"
+    assert compare[1] == f"{out}/circle-pressure-std2/shared-residual-s*"  # the glob matched nothing here
+    assert compare[-1] == f"{out}/circle-pressure-std2/report"
+    with pytest.raises(subprocess.CalledProcessError):
+        run(OUT=str(out), PARTS="residual", RESIDUALS="std9")
 
 
 def test_probes_pass_the_memory_json_as_one_argument(sandbox):
