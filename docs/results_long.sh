@@ -6,9 +6,10 @@
 #      exploration noise) on TASKS, preset pressure, SEEDS training seeds x RESIDUAL_STEPS steps
 #      each; then per variant and task the comparison report with the planner and the oracle,
 #      held-out split included ($OUT/TASK-pressure/report, $OUT/TASK-pressure-std2/report);
-#   2. probes: per-agent policies without the planner (`shared`, force weight and memory channels
-#      of PROBES) on PROBE_TASKS, preset pressure, PROBE_SEEDS x PROBE_STEPS steps; one report per
-#      probe and task ($OUT/probes/NAME/TASK/report);
+#   2. probes: per-agent policies without the planner (PROBES: `shared` with force weight 0.5 and
+#      the memory channels; the per-finger LSTM policy `shared-lstm` at force weight 0.5) on
+#      PROBE_TASKS, preset pressure, PROBE_SEEDS x PROBE_STEPS steps; one report per probe and task
+#      ($OUT/probes/NAME/TASK/report);
 #   3. win: finger-action policies without the planner (WIN_METHODS: `centralized` with the memory
 #      channels, force weight 0.2 (the default) and 0.3) on WIN_TASKS x WIN_PRESETS, WIN_SEEDS x WIN_STEPS steps; one report per cell
 #      ($OUT/win/TASK-PRESET/report, learning curves against wall time included);
@@ -17,11 +18,11 @@
 #      steps; one report ($OUT/memory/report);
 #   5. plot: tracking against force of every report (docs/results/long-tradeoff.png).
 # Environment: OUT (default runs/results-long), SEEDS (default 0..4), RESIDUAL_STEPS (default
-# 300000), RESIDUALS (default "default std2"), TASKS (of part 1; default circle hold), PROBE_SEEDS (default 0..4), PROBE_STEPS (default
-# 2000000), PROBES (names of part 2 from probe_args below; default shared-f0.5-mem), PROBE_TASKS
-# (default circle hold), WIN_TASKS (default circle figure8), WIN_PRESETS (default pressure paper),
-# WIN_SEEDS (default 0..4), WIN_STEPS (default 3000000), WIN_METHODS (default
-# "centralized-mem centralized-f0.3-mem"),
+# 300000), RESIDUALS (default "default std2"), TASKS (of part 1; default circle hold), PROBE_SEEDS
+# (default 0..4), PROBE_STEPS (default 2000000), PROBES (names of part 2 from probe_args below;
+# default "shared-f0.5-mem shared-lstm-f0.5"), PROBE_TASKS (default circle hold), WIN_TASKS
+# (default circle figure8), WIN_PRESETS (default pressure paper), WIN_SEEDS (default 0..4),
+# WIN_STEPS (default 3000000), WIN_METHODS (default "centralized-mem centralized-f0.3-mem"),
 # MEMORY_SEEDS (default 0..4), MEMORY_STEPS (default 500000), MEMORY_METHODS (default
 # "centralized centralized-mem centralized-lstm shared shared-mem"), PARTS (default
 # "residual probes win memory plot"). A run whose directory already holds its steps is not trained
@@ -70,7 +71,7 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
          "centralized-mem centralized-f0.3-mem centralized centralized-lstm shared-lstm shared-lstm-f0.5)" >&2; return 1 ;;
   esac
 }
-read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem}"
+read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem shared-lstm-f0.5}"
 mkdir -p "$OUT" docs/results
 log() { echo "$(date -u +%FT%TZ) $*" >> "$OUT/times.log"; }
 has() { [[ " ${PARTS[*]} " == *" $1 "* ]]; }

@@ -92,7 +92,10 @@ def test_probes_run_on_circle_and_hold_by_default(sandbox):
     root, run = sandbox
     calls = run(OUT=str(root / "out"), PARTS="probes", PROBE_SEEDS="0", PROBE_STEPS="8192")
     assert [(c[0], c[c.index("--task") + 1] if "--task" in c else None) for c in calls] == [
-        ("train", "circle"), ("compare", None), ("train", "hold"), ("compare", None)]
+        ("train", "circle"), ("compare", None), ("train", "hold"), ("compare", None)] * 2
+    lstm = calls[4]  # the second default probe: the per-finger LSTM policy at force weight 0.5
+    assert lstm[lstm.index("--method") + 1] == "shared-lstm" and lstm[lstm.index("--force-weight") + 1] == "0.5"
+    assert lstm[lstm.index("--out") + 1] == f"{root}/out/probes/shared-lstm-f0.5/circle/s0"
 
 
 def test_win_part_trains_every_cell_with_memory_then_compares_each(sandbox):
