@@ -116,3 +116,13 @@ def test_cli_json_and_csv(tmp_path, capsys):
     assert len(csv.read_text().splitlines()) == 1 + 4
     with pytest.raises(ValueError, match="policy"):
         evaluate_policy_on_seeds("no-such-policy", CFG, [1])
+
+
+def test_policy_names_are_the_shortest_path_suffixes_that_tell_runs_apart(tmp_path):
+    from train.commands.evaluate import policy_names
+
+    a, b, c = (str(tmp_path / p) for p in ("runs/a/s0", "runs/b/s0", "runs/b/s1"))
+    assert policy_names(["baseline", a, b, c]) == ["baseline", "a/s0", "b/s0", "s1"]
+    assert policy_names(["baseline", str(tmp_path / "baseline")]) == ["baseline", f"{tmp_path.name}/baseline"]
+    with pytest.raises(ValueError, match="given twice"):
+        policy_names(["oracle", "oracle"])

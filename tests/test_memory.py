@@ -285,3 +285,22 @@ def test_evaluation_config_takes_only_the_runs_memory() -> None:
     assert evaluation_config(run, same) is same
     with pytest.raises(ValueError, match="task"):
         check_env_config(run, got)
+
+
+def test_evaluate_names_runs_of_the_same_basename_apart(memory_runs, tmp_path, capsys) -> None:
+    """Two runs both called s0 in different folders get a row each (before, the second
+    overwrote the first's under one name), and a policy given twice is refused."""
+    import json
+    import shutil
+
+    from train.cli import main
+
+    for src, dst in (("plain", "x/s0"), ("mem", "y/s0")):
+        shutil.copytree(memory_runs / src, tmp_path / dst)
+    assert main(["evaluate", "--policy", "baseline", str(tmp_path / "x/s0"), str(tmp_path / "y/s0"),
+                 "--episodes", "2", "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)["results"]
+    assert set(results) == {"baseline", "x/s0", "y/s0"} and results["x/s0"] != results["y/s0"]
+    assert main(["evaluate", "--policy", str(tmp_path / "x/s0"), str(tmp_path / "x" / ".." / "x/s0"),
+                 "--episodes", "2"]) == 2
+    assert "given twice" in capsys.readouterr().err

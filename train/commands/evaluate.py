@@ -22,7 +22,7 @@ from train.learners.frameworks import policy_source
 from train.reports.tables import format_gap_table, format_table
 from train.runs.run_dir import evaluation_config, read_run
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "policy_names"]
 
 
 def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
@@ -49,6 +49,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--csv", default=None, metavar="FILE", help="write per-episode metrics")
 
 
+def policy_names(policies: list[str]) -> list[str]:
+    """Each policy's name in the tables: an analytic policy's own, a run directory's last path
+    component with as many parent components as tell it apart from the others (``runs/a/s0`` and
+    ``runs/b/s0``: ``a/s0``, ``b/s0``); ``ValueError`` for a policy given twice."""
+    parts = [(p,) if p in POLICY_NAMES else Path(p).resolve().parts for p in policies]
+    seen: dict[tuple[str, ...], str] = {}
+    for p, key in zip(policies, parts, strict=True):
+        if key in seen:
+            raise ValueError(f"policy {p!r} is given twice (as {seen[key]!r} and {p!r})")
+        seen[key] = p
+    depth = [1] * len(policies)
+    while True:
+        names = ["/".join(key[-d:]) for key, d in zip(parts, depth, strict=True)]
+        clash = [i for i, n in enumerate(names) if names.count(n) > 1]
+        if not clash:
+            return names
+        for i in clash:
+            depth[i] += 1
+
+
 def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
     """The env config: the defaults changed by the env flags given; when a run directory is
     evaluated, that run's own config with only the flags given changed."""
@@ -66,8 +86,7 @@ def run(args: argparse.Namespace) -> int:
         rows = []
         for sp in splits:
             opts = split_options(sp, cfg, seeds)
-            for p in args.policy:
-                name = Path(p).name if p not in POLICY_NAMES else p
+            for p, name in zip(args.policy, policy_names(args.policy), strict=True):
                 print(f"evaluating {name} on {len(seeds)} episodes ({sp} split) ...", file=sys.stderr,
                       flush=True)
                 own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
