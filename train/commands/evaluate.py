@@ -84,13 +84,14 @@ def run(args: argparse.Namespace) -> int:
         seeds = evaluation_seeds(args.seed, args.episodes)
         by_split: dict[str, dict[str, Any]] = {sp: {} for sp in splits}
         rows = []
+        names = policy_names(args.policy)
+        own = [cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg) for p in args.policy]
         for sp in splits:
             opts = split_options(sp, cfg, seeds)
-            for p, name in zip(args.policy, policy_names(args.policy), strict=True):
+            for p, name, p_cfg in zip(args.policy, names, own, strict=True):
                 print(f"evaluating {name} on {len(seeds)} episodes ({sp} split) ...", file=sys.stderr,
                       flush=True)
-                own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
-                eps = evaluate_policy_on_seeds(policy_source(p), own, seeds, traces=False,
+                eps = evaluate_policy_on_seeds(policy_source(p), p_cfg, seeds, traces=False,
                                                options=opts)["episodes"]
                 by_split[sp][name] = aggregate(eps)
                 rows += [{"policy": name, "split": sp, **e} for e in eps]

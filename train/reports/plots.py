@@ -201,10 +201,10 @@ def tradeoff_plot(path: str | Path, reports: list[tuple[str, dict[str, Any]]],
     fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 4.6 * rows), squeeze=False)
     for ax in axes.flat[len(points):]:
         ax.set_visible(False)
-    cmap = plt.get_cmap("tab10")
     for ax, (task, by_name) in zip(axes.flat, points.items()):
+        cmap = plt.get_cmap("tab10" if len(by_name) <= 10 else "tab20")  # one color per method of a panel
         for i, (name, splits) in enumerate(by_name.items()):
-            color = "k" if name in TRADEOFF_POINTS else cmap(i % 10)
+            color = "k" if name in TRADEOFF_POINTS else cmap(i % cmap.N)
             marker = {"baseline": "s", "oracle": "*"}.get(name, "o")
             ax.plot(splits["id"]["force"], splits["id"]["err"], marker, color=color, ms=8, label=name)
             if "ood" in splits:
