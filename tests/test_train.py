@@ -111,6 +111,20 @@ def test_loading_refuses_other_env_config(runs):
     assert rc == 2
 
 
+def test_evaluate_accepts_other_reward_weights_only_when_allowed(runs, capsys):
+    """``coop-push evaluate --allow-reward-difference`` evaluates a run under other reward weights
+    (the flags' reward defines the return); without the flag the run is refused naming them."""
+    args = ["evaluate", "--policy", str(runs["shared"]), "--reward-weights", '{"force": 1.0}',
+            "--episodes", "1", "--json"]
+    assert main(args) == 2
+    assert "reward_weights" in capsys.readouterr().err
+    assert main(args + ["--allow-reward-difference"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["env_config"]["reward_weights"]["force"] == 1.0
+    assert main(args + ["--allow-reward-difference", "--preset", "paper"]) == 2
+    assert "preset" in capsys.readouterr().err
+
+
 class SignalAt(BaseCallback):
     """Sends SIGINT to this process once SB3 has counted ``at`` timesteps."""
 

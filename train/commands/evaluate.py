@@ -14,9 +14,10 @@ from typing import Any
 from baselines.policy import POLICY_NAMES
 from coop_env import EnvConfig
 from coop_env.config import add_env_arguments, env_config_from_args
+from train.commands.common import add_evaluation_arguments
 from train.config.seeds import evaluation_seeds
 from train.evaluation.protocol import METRICS, evaluate_policy_on_seeds
-from train.evaluation.splits import SPLITS, split_options
+from train.evaluation.splits import split_options
 from train.evaluation.statistics import aggregate, generalisation_gap
 from train.learners.frameworks import policy_source
 from train.reports.tables import format_gap_table, format_table
@@ -39,12 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", nargs="+", default=["baseline"],
                         help="baseline, pd-lp, oracle, qp, a training run directory or a BenchMARL "
                              "experiment folder (several allowed)")
-    parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes")
-    parser.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
+    add_evaluation_arguments(parser)
     add_env_arguments(parser)
-    parser.add_argument("--split", choices=SPLITS, default="id",
-                        help="id: the preset's friction draws; ood: held-out friction outside the "
-                             "training ranges; both: the two and the generalisation gap")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--csv", default=None, metavar="FILE", help="write per-episode metrics")
 
@@ -91,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
             for p, name, p_cfg in zip(args.policy, names, own, strict=True):
                 print(f"evaluating {name} on {len(seeds)} episodes ({sp} split) ...", file=sys.stderr,
                       flush=True)
-                eps = evaluate_policy_on_seeds(policy_source(p), p_cfg, seeds, traces=False,
+                policy = policy_source(p, ignore_reward=args.allow_reward_difference)
+                eps = evaluate_policy_on_seeds(policy, p_cfg, seeds, traces=False,
                                                options=opts)["episodes"]
                 by_split[sp][name] = aggregate(eps)
                 rows += [{"policy": name, "split": sp, **e} for e in eps]
