@@ -112,6 +112,16 @@ def test_win_part_trains_every_cell_with_memory_then_compares_each(sandbox):
     assert calls[5][-1] == f"{out}/win/figure8-paper/report" and "oracle" in calls[5]
 
 
+def test_win_part_runs_the_lstm_with_the_linear_learning_rate_schedule(sandbox):
+    root, run = sandbox
+    calls = run(OUT=str(root / "out"), PARTS="win", WIN_SEEDS="0", WIN_STEPS="8192", WIN_TASKS="circle",
+                WIN_PRESETS="pressure", WIN_METHODS="centralized-lstm-lin")
+    first = calls[0]
+    assert first[first.index("--method") + 1] == "centralized-lstm"
+    assert first[first.index("--lr-schedule") + 1] == "linear"
+    assert first[first.index("--out") + 1] == f"{root}/out/win/circle-pressure/centralized-lstm-lin-s0"
+
+
 def test_memory_part_trains_both_modes_with_and_without_memory(sandbox):
     root, run = sandbox
     calls = run(OUT=str(root / "out"), PARTS="memory", MEMORY_SEEDS="3", MEMORY_STEPS="8192")

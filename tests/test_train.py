@@ -226,3 +226,43 @@ def test_lean_rollouts_equal_sb3_rollouts():
         np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-6, err_msg=k)
     assert a.episode_starts[10].all() and a.episode_starts[20].all()  # two time-limit truncations
 
+
+
+def _optimizer_lr(run_dir) -> float:
+    """The learning rate in the optimizer state of a run's last checkpoint."""
+    import io
+    import zipfile
+
+    import torch
+
+    from train.learners.sb3.checkpoint import MODEL
+    from train.runs.checkpoint import latest
+
+    with zipfile.ZipFile(latest(run_dir)[1] / MODEL) as z:
+        state = torch.load(io.BytesIO(z.read("policy.optimizer.pth")), weights_only=False)
+    return state["param_groups"][0]["lr"]
+
+
+def test_linear_lr_schedule_decays_to_zero_over_the_run(runs, tmp_path):
+    """``--lr-schedule linear`` takes the learning rate from ``learning_rate`` down towards 0 at the
+    run's timesteps; the default keeps it; another name is refused naming the setting."""
+    from train.learners.sb3.training import learning_rate
+
+    schedule = learning_rate(TrainConfig(learning_rate=1e-3, lr_schedule="linear"))
+    assert schedule(1.0) == pytest.approx(1e-3) and schedule(0.25) == pytest.approx(2.5e-4)
+    assert schedule(0.0) == 0.0
+    assert learning_rate(TrainConfig(learning_rate=1e-3)) == 1e-3
+    assert _optimizer_lr(runs["shared"]) == pytest.approx(TrainConfig().learning_rate)
+    out = tmp_path / "linear"
+    assert main(["train", "--mode", "shared", "--task", "circle", "--preset", "pressure", "--max-cycles",
+                 "60", "--timesteps", "512", "--n-envs", "2", "--n-steps", "64", "--n-minibatches", "2",
+                 "--n-epochs", "2", "--eval-freq", "0", "--net-arch", "16,16", "--lr-schedule", "linear",
+                 "--out", str(out), "--quiet"]) == 0
+    assert json.load(open(out / "config.json"))["training"]["lr_schedule"] == "linear"
+    assert _optimizer_lr(out) == 0.0  # the last update is at progress 0
+    lstm = tmp_path / "linear-lstm"  # sb3-contrib's RecurrentPPO takes the same schedule
+    train(make_config(**CFG), tiny("shared", recurrent=True, fast_update=False, lstm_hidden_size=8,
+                                   eval_freq=0, lr_schedule="linear"), lstm, progress_bar=False, verbose=0)
+    assert _optimizer_lr(lstm) == 0.0
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(lr_schedule="cosine")

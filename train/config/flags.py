@@ -22,7 +22,16 @@ from typing import Any
 from coop_env import EnvConfig
 from coop_env.config import add_env_arguments, env_config_from_args
 from train.config.methods import FRAMEWORKS, method
-from train.config.settings import ACTIONS, ACTIVATIONS, CRITIC_STATES, RECIPES, PPOSettings, RLlibConfig, TrainConfig
+from train.config.settings import (
+    ACTIONS,
+    ACTIVATIONS,
+    CRITIC_STATES,
+    LR_SCHEDULES,
+    RECIPES,
+    PPOSettings,
+    RLlibConfig,
+    TrainConfig,
+)
 
 __all__ = ["field_docs", "add_settings_arguments", "settings_from_args", "add_training_arguments",
            "configs_from_args", "markdown_table", "DEPRECATED"]
@@ -84,7 +93,8 @@ def add_settings_arguments(parser: argparse.ArgumentParser, cls: type[PPOSetting
         g.add_argument("--method", default=S, metavar="NAME",
                        help="a learned method by name (train.config.methods.METHODS, e.g. centralized-wrench): "
                             "its mode, action, residual and settings; the other flags given change them")
-    choices = {"mode": cls.MODES, "action": ACTIONS, "activation": ACTIVATIONS, "critic_state": CRITIC_STATES}
+    choices = {"mode": cls.MODES, "action": ACTIONS, "activation": ACTIVATIONS, "critic_state": CRITIC_STATES,
+               "lr_schedule": LR_SCHEDULES}
     default = cls()
     for f in dataclasses.fields(cls):
         if f.name in exclude:

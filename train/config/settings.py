@@ -50,6 +50,8 @@ RECURRENT_MODES = ("shared", "centralized")
 #: what the ``ctde`` critic reads of the global state besides the own observation (``critic_state``):
 #: every finger's last applied forces, or all of ``core.state()`` (runs written before the setting)
 CRITIC_STATES: tuple[str, ...] = ("forces", "state")
+#: how the learning rate changes over a training (``lr_schedule``)
+LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
 
 #: the earlier recipe (MAPPO-style): what it changes from the defaults
 LEGACY: dict[str, Any] = {"timesteps": 500_000, "n_envs": 16, "n_steps": 256, "n_minibatches": 8,
@@ -267,11 +269,16 @@ class TrainConfig(PPOSettings):
     overlap or fast_update (train/learners/sb3/recurrent.py)"""
     lstm_hidden_size: int = 64
     """recurrent: hidden units of the actor's and of the critic's LSTM (one layer each)"""
+    lr_schedule: str = "constant"
+    """constant: learning_rate throughout; linear: from learning_rate down to 0 at timesteps
+    (SB3's progress_remaining, rl-baselines3-zoo's lin_ schedules; a run continued to more
+    timesteps follows the line to its new end)"""
 
     def validate(self) -> None:
         super().validate()
         _check_choice("action", self.action, ACTIONS)
         _check_choice("critic_state", self.critic_state, CRITIC_STATES)
+        _check_choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
         if self.action == "wrench" and self.mode != "centralized":
             raise ValueError(f"action='wrench' needs mode='centralized', got mode={self.mode!r}")
         _check_bools(self, ("residual", "stagger", "norm_obs", "norm_reward", "overlap", "fast_update",

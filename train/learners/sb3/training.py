@@ -57,7 +57,7 @@ import sb3_contrib
 import stable_baselines3
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.utils import LinearSchedule, set_random_seed
 
 from coop_env import EnvConfig
 from train.config.seeds import TRAIN_SEED_LIMIT, validation_seeds
@@ -82,6 +82,15 @@ __all__ = ["train", "OnCheckpoint"]
 OnCheckpoint = Callable[[Path, dict[str, Any]], None]
 #: the metrics each evaluation also logs to TensorBoard
 _LOGGED = ("rms_pos_err", "rms_theta_err", "mean_max_normal", "success", "return")
+
+
+def learning_rate(tc: TrainConfig) -> float | Callable[[float], float]:
+    """The learning rate SB3 is given: ``tc.learning_rate``, or for ``lr_schedule="linear"`` the
+    schedule of SB3's progress remaining (1 -> 0 over the run's ``timesteps``) from it to 0 (the
+    last update, at progress 0, then has a learning rate of 0, as in SB3's own linear schedules)."""
+    if tc.lr_schedule == "linear":
+        return LinearSchedule(tc.learning_rate, 0.0, 1.0)
+    return tc.learning_rate
 
 
 def train(env_cfg: EnvConfig, tc: TrainConfig | dict[str, Any], out: str | Path, resume: bool = False,
@@ -127,7 +136,7 @@ class _Training:
         kw = {**policy_kwargs(tc, layout), "optimizer_kwargs": dict(eps=1e-5, fused=True)}
         algorithm = RecurrentLeanPPO if tc.recurrent else LeanPPO
         self.model = algorithm(
-            policy_class(layout, tc.recurrent), self.venv, learning_rate=tc.learning_rate, n_steps=tc.n_steps,
+            policy_class(layout, tc.recurrent), self.venv, learning_rate=learning_rate(tc), n_steps=tc.n_steps,
             batch_size=tc.batch_size(spe), n_epochs=tc.n_epochs, gamma=tc.gamma,
             gae_lambda=tc.gae_lambda, clip_range=tc.clip_range, ent_coef=tc.ent_coef,
             vf_coef=tc.vf_coef, max_grad_norm=tc.max_grad_norm, policy_kwargs=kw,
