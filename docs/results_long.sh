@@ -65,8 +65,8 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     centralized-f0.3-mem) ARGS=(--mode centralized --force-weight 0.3 --memory "$MEMORY") ;;
     centralized) ARGS=(--mode centralized) ;;
     centralized-lstm) ARGS=(--method centralized-lstm) ;;
-    centralized-lstm-lin) ARGS=(--method centralized-lstm --lr-schedule linear) ;;
-    centralized-lstm-lin-f0.3) ARGS=(--method centralized-lstm --lr-schedule linear --force-weight 0.3) ;;
+    centralized-lstm-lin) ARGS=(--method centralized-lstm-lin) ;;
+    centralized-lstm-lin-f0.3) ARGS=(--method centralized-lstm-lin --force-weight 0.3) ;;
     shared-lstm) ARGS=(--method shared-lstm) ;;
     shared-lstm-f0.5) ARGS=(--method shared-lstm --force-weight 0.5) ;;
     *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \

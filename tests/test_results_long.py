@@ -117,8 +117,7 @@ def test_win_part_runs_the_lstm_with_the_linear_learning_rate_schedule(sandbox):
     calls = run(OUT=str(root / "out"), PARTS="win", WIN_SEEDS="0", WIN_STEPS="8192", WIN_TASKS="circle",
                 WIN_PRESETS="pressure", WIN_METHODS="centralized-lstm-lin")
     first = calls[0]
-    assert first[first.index("--method") + 1] == "centralized-lstm"
-    assert first[first.index("--lr-schedule") + 1] == "linear"
+    assert first[first.index("--method") + 1] == "centralized-lstm-lin"
     assert first[first.index("--out") + 1] == f"{root}/out/win/circle-pressure/centralized-lstm-lin-s0"
 
 

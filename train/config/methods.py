@@ -6,7 +6,8 @@ A method is ``MODE[-wrench][-residual]`` for Stable-Baselines3 (``coop-push trai
 BenchMARL's name, e.g. ``benchmarl-coop_mappo`` for the shipped MAPPO recipe, ``benchmarl-mappo`` for
 BenchMARL's own MAPPO), or a registered variant of one of them that fixes more settings under a name
 of its own (:func:`register_method`; ``shared-lstm`` and ``centralized-lstm``: those modes with an LSTM
-policy, ``recurrent``). The name is the same everywhere: the command-line flags that select it
+policy, ``recurrent``; ``shared-lstm-lin`` and ``centralized-lstm-lin``: the same with
+``lr_schedule="linear"``). The name is the same everywhere: the command-line flags that select it
 (:attr:`Method.flags`, or ``--method NAME``), the run directories (:func:`run_name`:
 ``coop-push train``'s default ``runs/METHOD-TASK-PRESET-sSEED``, the sweep's ``PRESET/METHOD-sSEED``,
 the Pareto front's ``PRESET/METHOD-fW-sSEED``), the method column of the reports and the algorithm
@@ -198,8 +199,11 @@ def register_method(m: Method, replace: bool = False) -> Method:
 for _m in _methods():
     register_method(_m)
 #: the recurrent variants: an LSTM policy (sb3-contrib's RecurrentPPO, ``recurrent``) per finger or centralized
+#: and the same with the learning rate falling linearly to 0 over the run (``lr_schedule``), its own name in reports
 for _mode in RECURRENT_MODES:
-    register_method(Method("sb3", _mode, settings={"recurrent": True, "fast_update": False}, name=f"{_mode}-lstm"))
+    _lstm = {"recurrent": True, "fast_update": False}
+    register_method(Method("sb3", _mode, settings=_lstm, name=f"{_mode}-lstm"))
+    register_method(Method("sb3", _mode, settings={**_lstm, "lr_schedule": "linear"}, name=f"{_mode}-lstm-lin"))
 
 
 def method(name: str) -> Method:
