@@ -81,8 +81,9 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
     ``CoopPushCore.reset(options=...)`` overrides (one row per seed, e.g. :func:`ood_options`).
 
     Returns ``{"episodes": [per-episode metric dicts], "traces": {...}}``; traces are arrays
-    ``(T, B)`` (``normal_forces`` ``(T, B, N)``) of ``time``, ``pos_err``, ``theta_err``,
-    ``max_normal``, ``reward``, NaN after an episode ended (``traces=False``: empty dict).
+    ``(T, B)`` (``normal_forces``, ``tangential_forces`` ``(T, B, N)``) of ``time``, ``pos_err``,
+    ``theta_err``, ``max_normal``, ``reward``, ``theta`` (the object's heading), NaN after an episode
+    ended (``traces=False``: empty dict).
     """
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -98,8 +99,9 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
     tr: dict[str, np.ndarray] = {}
     if traces:
         tr = {k: np.full((T, B), np.nan) for k in ("time", "pos_err", "theta_err", "max_normal",
-                                                   "reward")}
+                                                   "reward", "theta")}
         tr["normal_forces"] = np.full((T, B, N), np.nan)
+        tr["tangential_forces"] = np.full((T, B, N), np.nan)
     for t in range(T):
         a = np.asarray(pol.act_batch(obs, core.state()), dtype=float)
         a = np.where(active[:, None, None] & np.isfinite(a), a, 0.0)
@@ -109,9 +111,10 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
         if traces:
             for k, v in (("time", info["time"]), ("pos_err", info["pos_err"]),
                          ("theta_err", np.abs(info["theta_err"])), ("max_normal", info["max_normal"]),
-                         ("reward", r)):
+                         ("reward", r), ("theta", core.q[:, 2])):
                 tr[k][t] = np.where(act, v, np.nan)
-            tr["normal_forces"][t] = np.where(act[:, None], info["normal_forces"], np.nan)
+            for k in ("normal_forces", "tangential_forces"):
+                tr[k][t] = np.where(act[:, None], info[k], np.nan)
         active = active & ~(te | tru)
         if not active.any():
             break

@@ -1,0 +1,68 @@
+"""How much of each policy's force its own wrench needs (train.evaluation.force_need): per policy,
+the IQM over the evaluation episodes of the mean max normal force it used, of the least max normal
+force that applies the same wrench (the minimax distribution, eq. 36-37), and of the share of its
+force that cancels among the fingers instead of moving the object.
+
+    python docs/force_need.py --policy baseline oracle RUN_DIR... [--task T --preset P] [--episodes 32]
+        [--split id|ood]
+
+Policies and the configuration as for ``coop-push evaluate`` (a run's own config, each run with its
+own memory channels, on the same episodes)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from baselines.policy import POLICY_NAMES
+from coop_env.config import add_env_arguments, env_config_from_args
+from train.commands.evaluate import policy_names
+from train.config.seeds import evaluation_seeds
+from train.evaluation.force_need import force_need
+from train.evaluation.splits import split_options
+from train.evaluation.statistics import bootstrap_ci, iqm
+from train.learners.frameworks import policy_source
+from train.runs.run_dir import evaluation_config, read_run
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", nargs="+", required=True, help="analytic policy names or run directories")
+    ap.add_argument("--episodes", type=int, default=32)
+    ap.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
+    ap.add_argument("--split", choices=("id", "ood"), default="id")
+    add_env_arguments(ap)
+    args = ap.parse_args(argv)
+    runs = [p for p in args.policy if p not in POLICY_NAMES]
+    try:
+        cfg = env_config_from_args(args, base=dict(read_run(runs[0]).meta["env_config"]) if runs else None)
+        seeds = evaluation_seeds(args.seed, args.episodes)
+        opts = split_options(args.split, cfg, seeds)
+        names = policy_names(args.policy)
+        rows = []
+        for p, name in zip(args.policy, names, strict=True):
+            own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
+            print(f"evaluating {name} ...", file=sys.stderr, flush=True)
+            eps = force_need(policy_source(p), own, seeds, options=opts)
+            rows.append((name, *(np.array([e[k] for e in eps]) for k in
+                                 ("mean_max_normal", "mean_needed_normal", "excess"))))
+    except ValueError as e:
+        print(f"force_need.py: error: {e}", file=sys.stderr)
+        return 2
+
+    def cell(x: np.ndarray, fmt: str) -> str:
+        lo, hi = bootstrap_ci(x)
+        return f"{iqm(x):{fmt}} [{lo:{fmt}}, {hi:{fmt}}]"
+
+    print(f"task={cfg.task} preset={cfg.preset} split={args.split} episodes={len(seeds)} (IQM [95% bootstrap CI])")
+    print("| policy | mean max F_n used (N) | needed for its wrench (N) | share that cancels |")
+    print("| --- | --- | --- | --- |")
+    for name, used, needed, excess in rows:
+        print(f"| {name} | {cell(used, '.2f')} | {cell(needed, '.2f')} | {cell(excess, '.3f')} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

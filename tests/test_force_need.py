@@ -1,0 +1,71 @@
+"""train.evaluation.force_need: the least max normal force of the wrench the fingers applied, and
+docs/force_need.py."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baselines.coordination import minimax_distribution
+from coop_env import make_config
+from coop_env.geometry import grasp_matrix
+from train.config.seeds import evaluation_seeds
+from train.evaluation.force_need import force_need, needed_normal
+from train.evaluation.protocol import evaluate_policy_on_seeds
+
+CFG = make_config(task="circle", preset="pressure", max_cycles=40)
+SPEC = importlib.util.spec_from_file_location("force_need_script", Path(__file__).resolve().parents[1] / "docs"
+                                              / "force_need.py")
+
+
+def test_the_planner_needs_all_of_its_force():
+    """The planner distributes its wrench by the minimax LP itself: nothing of its force cancels."""
+    eps = force_need("baseline", CFG, evaluation_seeds(0, 3))
+    for e in eps:
+        assert e["mean_needed_normal"] == pytest.approx(e["mean_max_normal"], rel=1e-9)
+        assert abs(e["excess"]) < 1e-9
+    ref = evaluate_policy_on_seeds("baseline", CFG, evaluation_seeds(0, 3), traces=False)["episodes"]
+    assert [e["mean_max_normal"] for e in eps] == pytest.approx([e["mean_max_normal"] for e in ref])
+
+
+def test_needed_force_is_at_most_the_force_used_and_a_squeeze_needs_none():
+    """Any forces inside the cones are one way to apply their wrench, so the least max normal force
+    of it is no larger; forces in the null space of G apply no wrench and need no force."""
+    rng = np.random.default_rng(0)
+    T, B, N = 5, 4, CFG.n_fingers
+    fn = rng.uniform(0.5, 8.0, (T, B, N))
+    ft = fn * CFG.mu_f * rng.uniform(-1, 1, (T, B, N))
+    theta = rng.uniform(-1, 1, (T, B))
+    theta[-1, 0] = np.nan  # episode 0 ended: no step
+    fn[-1, 0] = ft[-1, 0] = np.nan
+    got = needed_normal({"normal_forces": fn, "tangential_forces": ft, "theta": theta}, CFG)
+    assert np.isnan(got[-1, 0]) and np.isfinite(got[:-1]).all()
+    live = np.isfinite(theta)
+    used = fn.max(axis=-1)[live]
+    assert np.all(got[live] <= used + 1e-6) and np.any(got[live] < used - 0.1)
+    # the planner's own distribution of a wrench, plus an internal squeeze (a null-space force
+    # inside the cones: the distribution of a zero wrench with its normals raised), needs what the
+    # distribution alone needs
+    G = grasp_matrix(CFG.grasp.W, np.zeros(1))
+    base = minimax_distribution(G, np.array([[2.0, -1.0, 0.01]]), CFG.mu_f, CFG.f_max)
+    null = np.linalg.svd(G[0])[2][3:]  # rows spanning the null space of G
+    squeeze = null.T @ np.linalg.lstsq(null.T[0::2], np.ones(N), rcond=None)[0]  # normals all 1 N
+    assert np.allclose(G[0] @ squeeze, 0.0, atol=1e-9)
+    F = base.forces.reshape(1, 2 * N) + 3.0 * squeeze
+    tr = {"normal_forces": F[None, :, 0::2], "tangential_forces": F[None, :, 1::2], "theta": np.zeros((1, 1))}
+    assert np.all(np.abs(F[0, 1::2]) <= CFG.mu_f * F[0, 0::2])  # inside the cones
+    assert needed_normal(tr, CFG)[0, 0] == pytest.approx(base.max_normal[0], rel=1e-6)
+    assert F[0, 0::2].max() > base.max_normal[0] + 1.0
+
+
+def test_script_prints_a_row_per_policy_and_refuses_bad_input(capsys):
+    mod = importlib.util.module_from_spec(SPEC)
+    SPEC.loader.exec_module(mod)
+    assert mod.main(["--policy", "baseline", "pd-lp", "--episodes", "2", "--max-cycles", "30"]) == 0
+    out = capsys.readouterr().out
+    assert "| baseline |" in out and "| pd-lp |" in out and "share that cancels" in out
+    assert mod.main(["--policy", "no-such-policy", "--episodes", "2"]) == 2
+    assert "no-such-policy is not a run" in capsys.readouterr().err
