@@ -1,7 +1,8 @@
 """How much of each policy's force its own wrench needs (train.evaluation.force_need): per policy,
 the IQM over the evaluation episodes of the mean max normal force it used, of the least max normal
 force that applies the same wrench (the minimax distribution, eq. 36-37), and of the share of its
-force that cancels among the fingers instead of moving the object.
+force that cancels among the fingers instead of moving the object; with several runs of a method,
+also per method over the episodes of its runs pooled.
 
     python docs/force_need.py --policy baseline oracle RUN_DIR... [--task T --preset P] [--episodes 32]
         [--split id|ood]
@@ -41,13 +42,14 @@ def main(argv: list[str] | None = None) -> int:
         seeds = evaluation_seeds(args.seed, args.episodes)
         opts = split_options(args.split, cfg, seeds)
         names = policy_names(args.policy)
-        rows = []
+        rows, methods = [], []
         for p, name in zip(args.policy, names, strict=True):
             own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
             print(f"evaluating {name} ...", file=sys.stderr, flush=True)
             eps = force_need(policy_source(p), own, seeds, options=opts)
             rows.append((name, *(np.array([e[k] for e in eps]) for k in
                                  ("mean_max_normal", "mean_needed_normal", "excess"))))
+            methods.append(p if p in POLICY_NAMES else read_run(p).label)
     except ValueError as e:
         print(f"force_need.py: error: {e}", file=sys.stderr)
         return 2
@@ -61,6 +63,14 @@ def main(argv: list[str] | None = None) -> int:
     print("| --- | --- | --- | --- |")
     for name, used, needed, excess in rows:
         print(f"| {name} | {cell(used, '.2f')} | {cell(needed, '.2f')} | {cell(excess, '.3f')} |")
+    if len(set(methods)) < len(methods):
+        print("\nper method (the episodes of its runs pooled):")
+        print("| method | runs | mean max F_n used (N) | needed for its wrench (N) | share that cancels |")
+        print("| --- | --- | --- | --- | --- |")
+        for m in dict.fromkeys(methods):
+            mine = [r for r, k in zip(rows, methods, strict=True) if k == m]
+            used, needed, excess = (np.concatenate([r[i] for r in mine]) for i in (1, 2, 3))
+            print(f"| {m} | {len(mine)} | {cell(used, '.2f')} | {cell(needed, '.2f')} | {cell(excess, '.3f')} |")
     return 0
 
 

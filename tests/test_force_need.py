@@ -69,3 +69,20 @@ def test_script_prints_a_row_per_policy_and_refuses_bad_input(capsys):
     assert "| baseline |" in out and "| pd-lp |" in out and "share that cancels" in out
     assert mod.main(["--policy", "no-such-policy", "--episodes", "2"]) == 2
     assert "no-such-policy is not a run" in capsys.readouterr().err
+
+
+def test_script_pools_the_runs_of_a_method(tmp_path, capsys):
+    """Two runs of one method: a row per run, then one row for the method over both runs' episodes."""
+    from train.cli import main as cli
+
+    flags = ["--mode", "shared", "--task", "circle", "--preset", "pressure", "--max-cycles", "30",
+             "--timesteps", "256", "--n-envs", "2", "--n-steps", "32", "--n-minibatches", "2", "--n-epochs",
+             "1", "--eval-freq", "0", "--net-arch", "8,8", "--quiet"]
+    for s in (0, 1):
+        assert cli(["train", *flags, "--seed", str(s), "--out", str(tmp_path / f"s{s}")]) == 0
+    capsys.readouterr()
+    mod = importlib.util.module_from_spec(SPEC)
+    SPEC.loader.exec_module(mod)
+    assert mod.main(["--policy", str(tmp_path / "s0"), str(tmp_path / "s1"), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "| s0 |" in out and "| s1 |" in out and "| shared | 2 |" in out
