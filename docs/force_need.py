@@ -8,7 +8,8 @@ also per method over the episodes of its runs pooled.
         [--split id|ood]
 
 Policies and the configuration as for ``coop-push evaluate`` (a run's own config, each run with its
-own memory channels, on the same episodes)."""
+own memory channels, on the same episodes); runs trained with other reward weights are taken as they
+are (no reward enters these figures)."""
 
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         for p, name in zip(args.policy, names, strict=True):
             own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
             print(f"evaluating {name} ...", file=sys.stderr, flush=True)
-            eps = force_need(policy_source(p), own, seeds, options=opts)
+            eps = force_need(policy_source(p, ignore_reward=True), own, seeds, options=opts)
             rows.append((name, *(np.array([e[k] for e in eps]) for k in
                                  ("mean_max_normal", "mean_needed_normal", "excess"))))
             methods.append(p if p in POLICY_NAMES else read_run(p).label)

@@ -72,7 +72,8 @@ def test_script_prints_a_row_per_policy_and_refuses_bad_input(capsys):
 
 
 def test_script_pools_the_runs_of_a_method(tmp_path, capsys):
-    """Two runs of one method: a row per run, then one row for the method over both runs' episodes."""
+    """Two runs of one method: a row per run, then one row for the method over both runs' episodes; a
+    run trained with another force weight is evaluated too (no reward enters the figures)."""
     from train.cli import main as cli
 
     flags = ["--mode", "shared", "--task", "circle", "--preset", "pressure", "--max-cycles", "30",
@@ -80,9 +81,12 @@ def test_script_pools_the_runs_of_a_method(tmp_path, capsys):
              "1", "--eval-freq", "0", "--net-arch", "8,8", "--quiet"]
     for s in (0, 1):
         assert cli(["train", *flags, "--seed", str(s), "--out", str(tmp_path / f"s{s}")]) == 0
+    assert cli(["train", *flags, "--force-weight", "0.5", "--out", str(tmp_path / "f")]) == 0
     capsys.readouterr()
     mod = importlib.util.module_from_spec(SPEC)
     SPEC.loader.exec_module(mod)
-    assert mod.main(["--policy", str(tmp_path / "s0"), str(tmp_path / "s1"), "--episodes", "2"]) == 0
+    runs = [str(tmp_path / n) for n in ("s0", "s1", "f")]
+    assert mod.main(["--policy", *runs, "--episodes", "2"]) == 0
     out = capsys.readouterr().out
-    assert "| s0 |" in out and "| s1 |" in out and "| shared | 2 |" in out
+    assert "| s0 |" in out and "| s1 |" in out and "| f |" in out
+    assert "| shared | 2 |" in out and "| shared-f0.5 | 1 |" in out
