@@ -38,14 +38,17 @@ def test_needed_force_is_at_most_the_force_used_and_a_squeeze_needs_none():
     T, B, N = 5, 4, CFG.n_fingers
     fn = rng.uniform(0.5, 8.0, (T, B, N))
     ft = fn * CFG.mu_f * rng.uniform(-1, 1, (T, B, N))
-    theta = rng.uniform(-1, 1, (T, B))
-    theta[-1, 0] = np.nan  # episode 0 ended: no step
-    fn[-1, 0] = ft[-1, 0] = np.nan
-    got = needed_normal({"normal_forces": fn, "tangential_forces": ft, "theta": theta}, CFG)
+    fn[-1, 0] = ft[-1, 0] = np.nan  # episode 0 ended: no step
+    got = needed_normal({"normal_forces": fn, "tangential_forces": ft}, CFG)
     assert np.isnan(got[-1, 0]) and np.isfinite(got[:-1]).all()
-    live = np.isfinite(theta)
+    live = np.isfinite(fn).all(axis=-1)
     used = fn.max(axis=-1)[live]
     assert np.all(got[live] <= used + 1e-6) and np.any(got[live] < used - 0.1)
+    # the world-frame wrench G(theta) F at any heading has the same least max normal force
+    F = np.stack([fn, ft], axis=-1).reshape(T, B, 2 * N)[live]
+    G = grasp_matrix(CFG.grasp.W, rng.uniform(-np.pi, np.pi, len(F)))
+    world = minimax_distribution(G, np.einsum("kij,kj->ki", G, F), CFG.mu_f, CFG.f_max).max_normal
+    np.testing.assert_allclose(got[live], world, rtol=1e-6, atol=1e-9)
     # the planner's own distribution of a wrench, plus an internal squeeze (a null-space force
     # inside the cones: the distribution of a zero wrench with its normals raised), needs what the
     # distribution alone needs
@@ -55,7 +58,7 @@ def test_needed_force_is_at_most_the_force_used_and_a_squeeze_needs_none():
     squeeze = null.T @ np.linalg.lstsq(null.T[0::2], np.ones(N), rcond=None)[0]  # normals all 1 N
     assert np.allclose(G[0] @ squeeze, 0.0, atol=1e-9)
     F = base.forces.reshape(1, 2 * N) + 3.0 * squeeze
-    tr = {"normal_forces": F[None, :, 0::2], "tangential_forces": F[None, :, 1::2], "theta": np.zeros((1, 1))}
+    tr = {"normal_forces": F[None, :, 0::2], "tangential_forces": F[None, :, 1::2]}
     assert np.all(np.abs(F[0, 1::2]) <= CFG.mu_f * F[0, 0::2])  # inside the cones
     assert needed_normal(tr, CFG)[0, 0] == pytest.approx(base.max_normal[0], rel=1e-6)
     assert F[0, 0::2].max() > base.max_normal[0] + 1.0

@@ -1,5 +1,5 @@
 """How much of a policy's force the wrench it applies needs: at every step the least max normal
-force that applies the fingers' own wrench ``G(theta) F`` (the minimax distribution, eq. 36-37),
+force that applies the fingers' own wrench ``W F`` (the minimax distribution, eq. 36-37),
 against the max normal force the fingers used. The difference is force that cancels among the
 fingers (squeezing the object) instead of moving it."""
 
@@ -11,7 +11,6 @@ import numpy as np
 
 from baselines.coordination import minimax_distribution
 from coop_env import EnvConfig
-from coop_env.geometry import grasp_matrix
 from train.evaluation.protocol import evaluate_policy_on_seeds
 
 __all__ = ["needed_normal", "force_need"]
@@ -20,15 +19,16 @@ __all__ = ["needed_normal", "force_need"]
 def needed_normal(traces: dict[str, np.ndarray], config: EnvConfig) -> np.ndarray:
     """(T, B) least ``max_i F_in`` (eq. 37, with the config's finger friction ``mu_f`` and
     ``f_max``) of the wrench the fingers applied at each step of ``traces``
-    (:func:`~train.evaluation.protocol.evaluate_policy_on_seeds`'s), NaN after an episode ended."""
-    fn, ft, theta = traces["normal_forces"], traces["tangential_forces"], traces["theta"]
+    (:func:`~train.evaluation.protocol.evaluate_policy_on_seeds`'s), NaN after an episode ended.
+    The body-frame wrench ``W F`` (eq. 4) is used: the world-frame ``G(theta) F = R(theta) W F``
+    (eq. 36) has the same force distributions."""
+    fn, ft = traces["normal_forces"], traces["tangential_forces"]
     T, B, N = fn.shape
-    live = np.isfinite(theta)
+    live = np.isfinite(fn).all(axis=-1)
     F = np.stack([fn, ft], axis=-1).reshape(T, B, 2 * N)[live]  # per finger normal then tangential
-    G = grasp_matrix(config.grasp.W, theta[live])
-    wrench = np.einsum("kij,kj->ki", G, F)
+    W = config.grasp.W
     out = np.full((T, B), np.nan)
-    out[live] = minimax_distribution(G, wrench, config.mu_f, config.f_max).max_normal
+    out[live] = minimax_distribution(W, F @ W.T, config.mu_f, config.f_max).max_normal
     return out
 
 

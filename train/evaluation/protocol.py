@@ -82,8 +82,8 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
 
     Returns ``{"episodes": [per-episode metric dicts], "traces": {...}}``; traces are arrays
     ``(T, B)`` (``normal_forces``, ``tangential_forces`` ``(T, B, N)``) of ``time``, ``pos_err``,
-    ``theta_err``, ``max_normal``, ``reward``, ``theta`` (the object's heading), NaN after an episode
-    ended (``traces=False``: empty dict).
+    ``theta_err``, ``max_normal``, ``reward``, NaN after an episode ended (``traces=False``: empty
+    dict).
     """
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -99,7 +99,7 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
     tr: dict[str, np.ndarray] = {}
     if traces:
         tr = {k: np.full((T, B), np.nan) for k in ("time", "pos_err", "theta_err", "max_normal",
-                                                   "reward", "theta")}
+                                                   "reward")}
         tr["normal_forces"] = np.full((T, B, N), np.nan)
         tr["tangential_forces"] = np.full((T, B, N), np.nan)
     for t in range(T):
@@ -111,7 +111,7 @@ def evaluate_policy_on_seeds(policy: Any, cfg: EnvConfig, seeds: list[int], trac
         if traces:
             for k, v in (("time", info["time"]), ("pos_err", info["pos_err"]),
                          ("theta_err", np.abs(info["theta_err"])), ("max_normal", info["max_normal"]),
-                         ("reward", r), ("theta", core.q[:, 2])):
+                         ("reward", r)):
                 tr[k][t] = np.where(act, v, np.nan)
             for k in ("normal_forces", "tangential_forces"):
                 tr[k][t] = np.where(act[:, None], info[k], np.nan)
