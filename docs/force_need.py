@@ -19,8 +19,8 @@ import sys
 import numpy as np
 
 from baselines.policy import POLICY_NAMES
-from coop_env.config import add_env_arguments, env_config_from_args
-from train.commands.evaluate import policy_names
+from coop_env.config import add_env_arguments
+from train.commands.evaluate import env_config_for, policy_names
 from train.config.seeds import evaluation_seeds
 from train.evaluation.force_need import force_need
 from train.evaluation.splits import split_options
@@ -37,9 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", choices=("id", "ood"), default="id")
     add_env_arguments(ap)
     args = ap.parse_args(argv)
-    runs = [p for p in args.policy if p not in POLICY_NAMES]
     try:
-        cfg = env_config_from_args(args, base=dict(read_run(runs[0]).meta["env_config"]) if runs else None)
+        cfg = env_config_for(args.policy, args)
         seeds = evaluation_seeds(args.seed, args.episodes)
         opts = split_options(args.split, cfg, seeds)
         names = policy_names(args.policy)

@@ -23,7 +23,7 @@ from train.learners.frameworks import policy_source
 from train.reports.tables import format_gap_table, format_table
 from train.runs.run_dir import evaluation_config, read_run
 
-__all__ = ["add_arguments", "run", "policy_names"]
+__all__ = ["add_arguments", "run", "policy_names", "env_config_for"]
 
 
 def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
@@ -66,7 +66,7 @@ def policy_names(policies: list[str]) -> list[str]:
             depth[i] += 1
 
 
-def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
+def env_config_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
     """The env config: the defaults changed by the env flags given; when a run directory is
     evaluated, that run's own config with only the flags given changed."""
     runs = [p for p in policies if p not in POLICY_NAMES]
@@ -77,7 +77,7 @@ def _cfg_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
 def run(args: argparse.Namespace) -> int:
     splits = ("id", "ood") if args.split == "both" else (args.split,)
     try:
-        cfg = _cfg_for(args.policy, args)
+        cfg = env_config_for(args.policy, args)
         seeds = evaluation_seeds(args.seed, args.episodes)
         by_split: dict[str, dict[str, Any]] = {sp: {} for sp in splits}
         rows = []
