@@ -67,12 +67,15 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     centralized-lstm) ARGS=(--method centralized-lstm) ;;
     centralized-lstm-lin) ARGS=(--method centralized-lstm-lin) ;;
     centralized-lstm-lin-f0.3) ARGS=(--method centralized-lstm-lin --force-weight 0.3) ;;
+    centralized-lstm-lin-x1) ARGS=(--method centralized-lstm-lin --excess-weight 1) ;;
+    centralized-lstm-lin-x3) ARGS=(--method centralized-lstm-lin --excess-weight 3) ;;
     shared-lstm) ARGS=(--method shared-lstm) ;;
     shared-lstm-f0.5) ARGS=(--method shared-lstm --force-weight 0.5) ;;
     shared-lstm-lin-f0.5) ARGS=(--method shared-lstm-lin --force-weight 0.5) ;;
     *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \
          "centralized-mem centralized-f0.3-mem centralized centralized-lstm centralized-lstm-lin" \
-         "centralized-lstm-lin-f0.3 shared-lstm shared-lstm-f0.5 shared-lstm-lin-f0.5)" >&2; return 1 ;;
+         "centralized-lstm-lin-f0.3 centralized-lstm-lin-x1 centralized-lstm-lin-x3 shared-lstm shared-lstm-f0.5" \
+         "shared-lstm-lin-f0.5)" >&2; return 1 ;;
   esac
 }
 read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem shared-lstm-f0.5}"

@@ -58,6 +58,7 @@ __all__ = [
     "REACH_TOL",
     "minimax_distribution",
     "minimax_distribution_cvxpy",
+    "least_max_normal",
     "qp_distribution",
     "torque_length",
     "wrench_error",
@@ -182,3 +183,15 @@ def qp_distribution(
     t_star = np.where(mm.reachable, 0.0, mm.residual)
     return make_result(Ga, wa, forces, d, t_star)
 
+
+def least_max_normal(W: Any, forces: Any, mu_f: Any, f_max: Any = None) -> np.ndarray:
+    """(B,) the least ``max_i F_in`` of any finger forces that apply the same wrench as ``forces``
+    (B, N, 2) (``(F_in, F_it)`` per finger) through the body-frame wrench matrix ``W`` (3, 2N):
+    eq. 37 for the wrench ``W F`` (eq. 4), by :func:`minimax_distribution`. ``forces`` inside the
+    cone ``mu_f`` (scalar or (B,)) and under ``f_max`` are one such distribution, so the result is
+    at most their own max normal force; the world frame (``G = R(theta) W``, eq. 36) gives the same."""
+    F = np.asarray(forces, dtype=float)
+    if F.ndim != 3 or F.shape[2] != 2:
+        raise ValueError(f"forces must have shape (B, N, 2), got {F.shape}")
+    F = F.reshape(len(F), -1)
+    return minimax_distribution(W, F @ np.asarray(W, dtype=float).T, mu_f, f_max).max_normal

@@ -163,13 +163,17 @@ class Method:
                 and (get("action") or "finger") == self.action and bool(get("residual", False)) == self.residual
                 and all(_json(get(k)) == _json(v) for k, v in self.settings.items()))
 
-    def label(self, env_config: dict[str, Any] | None = None) -> str:
+    def label(self, env_config: dict[str, Any] | None = None, training: dict[str, Any] | None = None) -> str:
         """The name in reports and marl-eval files: :attr:`name`, with ``-fW`` when the run's
-        ``env_config`` has a force weight ``W`` other than the default, then ``-mem`` when it has
-        memory channels on (``memory``; runs that differ only in the channels' options share a label)."""
+        ``env_config`` has a force weight ``W`` other than the default, ``-xW`` when its ``training``
+        settings shape the reward with an excess-force weight ``W`` (``excess_weight``), then ``-mem``
+        when it has memory channels on (``memory``; runs that differ only in the channels' options
+        share a label)."""
         cfg = env_config or {}
         w = (cfg.get("reward_weights") or {}).get("force", DEFAULT_REWARD_WEIGHTS["force"])
         out = self.name if w == DEFAULT_REWARD_WEIGHTS["force"] else f"{self.name}-f{w:g}"
+        x = (training or {}).get("excess_weight") or 0.0
+        out += f"-x{x:g}" if x else ""
         return out + ("-mem" if any(v not in (None, False) for v in (cfg.get("memory") or {}).values()) else "")
 
 

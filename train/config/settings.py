@@ -273,6 +273,12 @@ class TrainConfig(PPOSettings):
     """constant: learning_rate throughout; linear: from learning_rate down to 0 at timesteps
     (SB3's progress_remaining, rl-baselines3-zoo's lin_ schedules; a run continued to more
     timesteps follows the line to its new end)"""
+    excess_weight: float = 0.0
+    """reward shaping in training only: each step's reward less excess_weight * (max_i F_in - F*) /
+    F_scale, F* the least max normal force that applies the fingers' own wrench (the minimax LP,
+    eq. 37, with each episode's finger friction; baselines.coordination.least_max_normal): it prices
+    the force the fingers spend beyond what their wrench needs, not the wrench. Evaluations use
+    the env's reward; 0 for the wrench action (its forces are the LP's)"""
 
     def validate(self) -> None:
         super().validate()
@@ -289,6 +295,8 @@ class TrainConfig(PPOSettings):
             self._check_recurrent()
         _check_ints(self, ("eval_freq",), 0)
         _check_reals(self, (("residual_scale", 0.0, math.inf), ("clip_obs", 0.0, math.inf)))
+        if not _is_real(self.excess_weight) or not math.isfinite(self.excess_weight) or self.excess_weight < 0:
+            raise ValueError(f"excess_weight must be a non-negative finite number, got {self.excess_weight!r}")
         if self.log_std_init is not None and (not _is_real(self.log_std_init)
                                               or not math.isfinite(self.log_std_init)):
             raise ValueError(f"log_std_init must be a finite number or None, got {self.log_std_init!r}")

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.coordination import minimax_distribution
+from baselines.coordination import least_max_normal
 from coop_env import EnvConfig
 from train.evaluation.protocol import evaluate_policy_on_seeds
 
@@ -25,10 +25,8 @@ def needed_normal(traces: dict[str, np.ndarray], config: EnvConfig) -> np.ndarra
     fn, ft = traces["normal_forces"], traces["tangential_forces"]
     T, B, N = fn.shape
     live = np.isfinite(fn).all(axis=-1)
-    F = np.stack([fn, ft], axis=-1).reshape(T, B, 2 * N)[live]  # per finger normal then tangential
-    W = config.grasp.W
     out = np.full((T, B), np.nan)
-    out[live] = minimax_distribution(W, F @ W.T, config.mu_f, config.f_max).max_normal
+    out[live] = least_max_normal(config.grasp.W, np.stack([fn, ft], axis=-1)[live], config.mu_f, config.f_max)
     return out
 
 

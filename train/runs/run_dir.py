@@ -64,7 +64,7 @@ class Run:
     @property
     def label(self) -> str:
         """The run's name in reports (:meth:`train.config.methods.Method.label`)."""
-        return self.method.label(self.meta["env_config"])
+        return self.method.label(self.meta["env_config"], self.meta.get("training"))
 
     @property
     def name(self) -> str:

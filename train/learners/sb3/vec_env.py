@@ -24,6 +24,10 @@ reseeds the core (environment ``i`` uses ``SeedSequence(s).spawn(M)[i]``). With
 ``fixed_seed=True`` every ``reset()`` reseeds with the same seed, so an evaluation env replays the
 same held-out episodes at each evaluation (evaluation envs).
 
+Excess-force shaping (``excess_weight > 0``, training only): each env's reward less
+``excess_weight * excess_force() / F_scale``, the force the fingers spent beyond the least that
+applies their wrench (eq. 37).
+
 Residual (``residual=True``): the applied action is ``clip(a_baseline + residual_scale * a, -1,
 1)``, where ``a_baseline`` comes from ``baselines.policy.make_policy("baseline", cfg, M)``
 evaluated on ``core.observations()`` and ``core.state()`` before each step.
@@ -45,6 +49,7 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 from stable_baselines3.common.vec_env.util import obs_space_info
 
+from baselines.coordination import least_max_normal
 from baselines.policy import make_policy
 from coop_env import CoopPushCore, EnvConfig, make_config
 from coop_env.layout import agent_names
@@ -83,13 +88,17 @@ class CoopPushVecEnv(VecEnv):
     def __init__(self, num_envs: int = 1, config: EnvConfig | None = None, mode: str = "shared",
                  residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
                  seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
-                 stagger: bool = False, critic_state: str = "forces", **kwargs: Any):
+                 stagger: bool = False, critic_state: str = "forces", excess_weight: float = 0.0,
+                 **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if config is not None and kwargs:
             raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
         if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
             raise ValueError(f"residual_scale must be a positive number, got {residual_scale!r}")
+        if isinstance(excess_weight, bool) or not isinstance(excess_weight, (int, float)) \
+                or not np.isfinite(excess_weight) or excess_weight < 0:
+            raise ValueError(f"excess_weight must be a non-negative finite number, got {excess_weight!r}")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                                  or seed < 0):
             raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
@@ -106,6 +115,7 @@ class CoopPushVecEnv(VecEnv):
         self.agents = agent_names(self.n_agents)
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
+        self.excess_weight = float(excess_weight)
         self.render_mode = None
         self.slots_per_env = layout.slots_per_env
         self._slot_attrs: dict[str, list[Any]] = {}
@@ -177,6 +187,8 @@ class CoopPushVecEnv(VecEnv):
         a = self.applied_actions(self._actions)
         self._actions = None
         obs, reward, terminated, truncated, _info = self.core.step(a)
+        if self.excess_weight:
+            reward = reward - self.excess_weight * self.excess_force() / self.cfg.force_scale
         spe = self.slots_per_env
         if self.stagger:
             cut = (self._cut > 0) & (self.core.steps >= self._cut) & ~terminated
@@ -200,6 +212,14 @@ class CoopPushVecEnv(VecEnv):
                 self.base_policy.reset(ids)
         self._obs = obs
         return self._slot_obs(), rewards, dones, infos
+
+    def excess_force(self) -> np.ndarray:
+        """(M,) each env's ``max_i F_in`` of its last step less the least that applies the same
+        wrench (:func:`baselines.coordination.least_max_normal`, each env's own finger friction):
+        the force of ``excess_weight``'s shaping term."""
+        forces = self.core.forces
+        need = least_max_normal(self.core.W, forces, self.core.mu_f_true, self.cfg.f_max)
+        return np.maximum(forces[..., 0].max(axis=1) - need, 0.0)
 
     def close(self) -> None:
         return None
