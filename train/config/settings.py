@@ -278,7 +278,7 @@ class TrainConfig(PPOSettings):
     F_scale, F* the least max normal force that applies the fingers' own wrench (the minimax LP,
     eq. 37, with each episode's finger friction; baselines.coordination.least_max_normal): it prices
     the force the fingers spend beyond what their wrench needs, not the wrench. Evaluations use
-    the env's reward; 0 for the wrench action (its forces are the LP's)"""
+    the env's reward; with the wrench action the forces are the LP's own and the term is 0"""
 
     def validate(self) -> None:
         super().validate()
