@@ -39,6 +39,7 @@ __all__ = [
     "DEFAULT_ETA",
     "DEFAULT_GAIN_MARGIN",
     "error_dynamics",
+    "critically_damped_gains",
     "solve_riccati_like",
     "HinfDesign",
     "hinf_design",
@@ -88,6 +89,17 @@ def _as_gain(name: str, K: Any) -> np.ndarray:
         raise ValueError(f"{name} must be a finite 3x3 matrix or a length-3 diagonal, got shape "
                          f"{K.shape}")
     return K
+
+
+def critically_damped_gains(bandwidth: float) -> tuple[np.ndarray, np.ndarray]:
+    """``K1 = w^2 I``, ``K2 = 2 w I``: the error dynamics ``e'' + K2 e' + K1 e = 0`` (eq. 21) with a
+    double pole at ``-w`` on every axis, ``w = bandwidth`` (rad/s). The paper's gains (Section IV)
+    put the slowest pole at -0.30 rad/s."""
+    if isinstance(bandwidth, bool) or not isinstance(bandwidth, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(bandwidth) or bandwidth <= 0:
+        raise ValueError(f"bandwidth must be a finite number > 0 (rad/s), got {bandwidth!r}")
+    w = float(bandwidth)
+    return w * w * np.eye(3), 2.0 * w * np.eye(3)
 
 
 def error_dynamics(K1: Any = PAPER_K1, K2: Any = PAPER_K2) -> tuple[np.ndarray, np.ndarray]:
