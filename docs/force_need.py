@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 from baselines.policy import POLICY_NAMES
-from coop_env.config import add_env_arguments
+from train.commands.common import add_study_arguments
 from train.commands.evaluate import env_config_for, policy_names
 from train.config.seeds import evaluation_seeds
 from train.evaluation.force_need import force_need
@@ -31,11 +31,7 @@ from train.runs.run_dir import evaluation_config, read_run
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", nargs="+", required=True, help="analytic policy names or run directories")
-    ap.add_argument("--episodes", type=int, default=32)
-    ap.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
-    ap.add_argument("--split", choices=("id", "ood"), default="id")
-    add_env_arguments(ap)
+    add_study_arguments(ap)
     args = ap.parse_args(argv)
     try:
         cfg = env_config_for(args.policy, args)

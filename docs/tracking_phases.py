@@ -25,7 +25,8 @@ import numpy as np
 
 from baselines.hinf import critically_damped_gains
 from baselines.policy import POLICY_NAMES, make_policy
-from coop_env.config import EnvConfig, add_env_arguments
+from coop_env.config import EnvConfig
+from train.commands.common import add_study_arguments
 from train.commands.evaluate import env_config_for, policy_names
 from train.config.seeds import evaluation_seeds
 from train.evaluation.protocol import evaluate_policy_on_seeds
@@ -72,15 +73,11 @@ def _finite(x: np.ndarray) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", nargs="+", required=True, help="analytic policy names or run directories")
     ap.add_argument("--bandwidth", nargs="*", type=float, default=[],
                     help="rad/s: also the analytic policies given with critically damped gains")
     ap.add_argument("--rho", type=float, default=5.0, help="rho of the fast-gain rows (R = rho^2 I)")
     ap.add_argument("--transient", type=float, default=1.0, help="seconds counted as the transient")
-    ap.add_argument("--episodes", type=int, default=32)
-    ap.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
-    ap.add_argument("--split", choices=("id", "ood"), default="id")
-    add_env_arguments(ap)
+    add_study_arguments(ap)
     args = ap.parse_args(argv)
     try:
         if not math.isfinite(args.transient) or args.transient <= 0:

@@ -1,13 +1,14 @@
-"""Flags shared by the commands that evaluate policies (``evaluate``, ``compare``): one definition
-of the evaluation protocol's arguments."""
+"""Flags shared by the commands that evaluate policies (``evaluate``, ``compare``) and by the
+studies in ``docs/`` that do: one definition of the evaluation protocol's arguments."""
 
 from __future__ import annotations
 
 import argparse
 
+from coop_env.config import add_env_arguments
 from train.evaluation.splits import SPLITS
 
-__all__ = ["add_evaluation_arguments"]
+__all__ = ["add_evaluation_arguments", "add_study_arguments"]
 
 
 def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,3 +23,14 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
                         help="accept runs trained with other reward weights (same dynamics); the "
                              "evaluation's reward (the first run's, or the flags') defines the "
                              "return column")
+
+
+def add_study_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--policy`` (analytic names or run directories), ``--episodes``, ``--seed`` and ``--split``
+    (one split: ``id`` or ``ood``), then the env flags: the arguments of the ``docs/`` studies that
+    evaluate policies on one split (``docs/force_need.py``, ``docs/tracking_phases.py``)."""
+    parser.add_argument("--policy", nargs="+", required=True, help="analytic policy names or run directories")
+    parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
+    parser.add_argument("--split", choices=tuple(s for s in SPLITS if s != "both"), default="id")
+    add_env_arguments(parser)
