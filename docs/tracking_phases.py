@@ -67,10 +67,6 @@ def fast_gains_policy(name: str, bandwidth: float, rho: float) -> Any:
     return factory
 
 
-def _finite(x: np.ndarray) -> np.ndarray:
-    return x[np.isfinite(x)]
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bandwidth", nargs="*", type=float, default=[],
@@ -96,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
                 if p not in ("baseline", "oracle"):
                     jobs.append((name, p, p, cfg))
             else:
-                jobs.append((name, read_run(p).label, policy_source(p, ignore_reward=True),
-                             evaluation_config(read_run(p), cfg)))
+                run = read_run(p)
+                jobs.append((name, run.label, policy_source(p, ignore_reward=True), evaluation_config(run, cfg)))
         for w in args.bandwidth:
             critically_damped_gains(w)  # refuse a bad bandwidth before any evaluation
             for p in args.policy:
@@ -117,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     force0 = iqm(rows[1][2]["mean_max_normal"])
 
     def cell(x: np.ndarray, fmt: str) -> str:
-        x = _finite(x)
+        x = x[np.isfinite(x)]  # episodes that ended within the transient have no "after"
         if not x.size:
             return "-"
         lo, hi = bootstrap_ci(x)
