@@ -165,13 +165,16 @@ class Method:
 
     def label(self, env_config: dict[str, Any] | None = None, training: dict[str, Any] | None = None) -> str:
         """The name in reports and marl-eval files: :attr:`name`, with ``-fW`` when the run's
-        ``env_config`` has a force weight ``W`` other than the default, ``-xW`` when its ``training``
+        ``env_config`` has a force weight ``W`` other than the default (``-fWtoV`` with either weight
+        when the training moves it to ``V``, ``final_force_weight``), ``-xW`` when its ``training``
         settings shape the reward with an excess-force weight ``W`` (``excess_weight``), then ``-mem``
         when it has memory channels on (``memory``; runs that differ only in the channels' options
         share a label)."""
         cfg = env_config or {}
         w = (cfg.get("reward_weights") or {}).get("force", DEFAULT_REWARD_WEIGHTS["force"])
         out = self.name if w == DEFAULT_REWARD_WEIGHTS["force"] else f"{self.name}-f{w:g}"
+        w1 = (training or {}).get("final_force_weight")
+        out += "" if w1 is None else (f"-f{w:g}" if out == self.name else "") + f"to{w1:g}"
         x = (training or {}).get("excess_weight") or 0.0
         out += f"-x{x:g}" if x else ""
         return out + ("-mem" if any(v not in (None, False) for v in (cfg.get("memory") or {}).values()) else "")

@@ -279,6 +279,11 @@ class TrainConfig(PPOSettings):
     eq. 37, with each episode's finger friction; baselines.coordination.least_max_normal): it prices
     the force the fingers spend beyond what their wrench needs, not the wrench. Evaluations use
     the env's reward; with the wrench action the forces are the LP's own and the term is 0"""
+    final_force_weight: float | None = None
+    """a curriculum on the reward's force price, in training only: its weight moves linearly from the
+    env's (reward_weights['force'], --force-weight) at step 0 to this value at timesteps, set at the
+    start of each rollout (tracking is learnt first, the force priced more as training goes on);
+    None: the env's weight throughout. Evaluations use the env's reward; not with overlap"""
 
     def validate(self) -> None:
         super().validate()
@@ -297,6 +302,14 @@ class TrainConfig(PPOSettings):
         _check_reals(self, (("residual_scale", 0.0, math.inf), ("clip_obs", 0.0, math.inf)))
         if not _is_real(self.excess_weight) or not math.isfinite(self.excess_weight) or self.excess_weight < 0:
             raise ValueError(f"excess_weight must be a non-negative finite number, got {self.excess_weight!r}")
+        if self.final_force_weight is not None:
+            if not _is_real(self.final_force_weight) or not math.isfinite(self.final_force_weight) \
+                    or self.final_force_weight < 0:
+                raise ValueError("final_force_weight must be a non-negative finite number or None, got "
+                                 f"{self.final_force_weight!r}")
+            if self.overlap:
+                raise ValueError("final_force_weight cannot run with overlap=True: the rollout worker's env "
+                                 "is in another process (--no-overlap)")
         if self.log_std_init is not None and (not _is_real(self.log_std_init)
                                               or not math.isfinite(self.log_std_init)):
             raise ValueError(f"log_std_init must be a finite number or None, got {self.log_std_init!r}")

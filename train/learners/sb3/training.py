@@ -76,7 +76,7 @@ from train.runs.checkpoint import latest, read_meta
 from train.runs.logs import EVAL_LOG, EVALUATIONS, append_csv_row, append_evaluations
 from train.runs.run_dir import new_meta, versions
 
-__all__ = ["train", "OnCheckpoint"]
+__all__ = ["train", "OnCheckpoint", "ForceWeightSchedule"]
 
 #: called with (checkpoint directory, config.json contents) after every committed checkpoint
 OnCheckpoint = Callable[[Path, dict[str, Any]], None]
@@ -195,6 +195,8 @@ class _Training:
         self.t_start = time.time()
         self.wall0 = float(meta.get("wall_clock_s", 0.0))
         self.train0 = float(meta.get("train_wall_s", meta.get("wall_clock_s", 0.0)))
+        if tc.final_force_weight is not None:
+            callbacks = [ForceWeightSchedule(self.venv0, tc.final_force_weight, tc.timesteps * spe), *callbacks]
         with StopOnSignal() as stop:
             control = _Control(self, stop, stop_when, on_checkpoint)
             if verbose:
@@ -227,6 +229,28 @@ class _Training:
                   f"({meta['wall_clock_s']:.0f} s, {meta['train_wall_s']:.0f} s training); "
                   f"checkpoint in {out}", flush=True)
         return read_meta(out)
+
+
+class ForceWeightSchedule(BaseCallback):
+    """``TrainConfig.final_force_weight``: at the start of each rollout, the training VecEnv's
+    ``force_weight`` is the env's weight moved linearly towards ``final`` by the run's progress
+    (``num_timesteps / total``, SB3's steps; a resumed run picks up where it stopped)."""
+
+    def __init__(self, venv: Any, final: float, total: int):
+        super().__init__()
+        self.venv, self.start, self.final, self.total = venv, float(venv.cfg.reward_weights["force"]), final, total
+
+    def weight(self, num_timesteps: int) -> float:
+        """The force weight at ``num_timesteps`` of ``total``."""
+        p = min(max(num_timesteps / self.total, 0.0), 1.0)
+        return self.start + (self.final - self.start) * p
+
+    def _on_rollout_start(self) -> None:
+        self.venv.force_weight = self.weight(self.num_timesteps)
+        self.logger.record("train/force_weight", self.venv.force_weight)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class _Control(BaseCallback):

@@ -28,6 +28,10 @@ Excess-force shaping (``excess_weight > 0``, training only): each env's reward l
 ``excess_weight * excess_force() / F_scale``, the force the fingers spent beyond the least that
 applies their wrench (eq. 37).
 
+Force-price curriculum (:attr:`CoopPushVecEnv.force_weight`, training only): setting it to ``w``
+subtracts ``(w - w_env) * max_i F_in / F_scale`` from each env's reward, so the team reward's force
+term is priced at ``w`` instead of the env's ``reward_weights['force']``.
+
 Residual (``residual=True``): the applied action is ``clip(a_baseline + residual_scale * a, -1,
 1)``, where ``a_baseline`` comes from ``baselines.policy.make_policy("baseline", cfg, M)``
 evaluated on ``core.observations()`` and ``core.state()`` before each step.
@@ -116,6 +120,7 @@ class CoopPushVecEnv(VecEnv):
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
         self.excess_weight = float(excess_weight)
+        self._force_extra = 0.0  # force_weight less the env's
         self.render_mode = None
         self.slots_per_env = layout.slots_per_env
         self._slot_attrs: dict[str, list[Any]] = {}
@@ -189,6 +194,8 @@ class CoopPushVecEnv(VecEnv):
         obs, reward, terminated, truncated, _info = self.core.step(a)
         if self.excess_weight:
             reward = reward - self.excess_weight * self.excess_force() / self.cfg.force_scale
+        if self._force_extra:
+            reward = reward - self._force_extra * self.core.forces[..., 0].max(axis=1) / self.cfg.force_scale
         spe = self.slots_per_env
         if self.stagger:
             cut = (self._cut > 0) & (self.core.steps >= self._cut) & ~terminated
@@ -220,6 +227,18 @@ class CoopPushVecEnv(VecEnv):
         forces = self.core.forces
         need = least_max_normal(self.core.W, forces, self.core.mu_f_true, self.cfg.f_max)
         return np.maximum(forces[..., 0].max(axis=1) - need, 0.0)
+
+    @property
+    def force_weight(self) -> float:
+        """The weight of ``max_i F_in / F_scale`` in the training reward: the env's
+        ``reward_weights['force']`` unless set (the curriculum of ``TrainConfig.final_force_weight``)."""
+        return self.cfg.reward_weights["force"] + self._force_extra
+
+    @force_weight.setter
+    def force_weight(self, w: float) -> None:
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not np.isfinite(w) or w < 0:
+            raise ValueError(f"force_weight must be a non-negative finite number, got {w!r}")
+        self._force_extra = float(w) - self.cfg.reward_weights["force"]
 
     def close(self) -> None:
         return None
