@@ -41,6 +41,8 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("recurrent")
     out = {"shared": root / "shared-lstm"}
     train(make_config(**CFG), tiny("shared-lstm"), out["shared"], progress_bar=False, verbose=0)
+    out["ctde"] = root / "ctde-lstm"
+    train(make_config(**CFG), tiny("ctde-lstm"), out["ctde"], progress_bar=False, verbose=0)
     out["centralized"] = root / "centralized-lstm"
     flags = ["--max-cycles", "24", "--n-envs", "2", "--n-steps", "32", "--n-minibatches", "2", "--n-epochs", "2",
              "--net-arch", "16,16", "--lstm-hidden-size", "8", "--eval-freq", "128", "--eval-episodes", "2",
@@ -53,7 +55,7 @@ def runs(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("bad, name", [(dict(mode="ctde"), "mode"), (dict(residual=True), "residual"),
+@pytest.mark.parametrize("bad, name", [(dict(mode="independent"), "mode"), (dict(residual=True), "residual"),
                                        (dict(mode="centralized", action="wrench"), "action"),
                                        (dict(overlap=True), "overlap"), (dict(fast_update=True), "fast_update"),
                                        (dict(lstm_hidden_size=0), "lstm_hidden_size")])
@@ -64,7 +66,7 @@ def test_recurrent_refuses_what_it_cannot_do(bad, name):
 
 
 def test_methods_name_the_recurrent_runs(runs):
-    for mode in ("shared", "centralized"):
+    for mode in ("shared", "ctde", "centralized"):
         m = method(f"{mode}-lstm")
         assert m.fields() == {"mode": mode, "action": "finger", "residual": False, "recurrent": True,
                               "fast_update": False}
@@ -147,7 +149,7 @@ def _predict_reference(d, mode, B, T):
     return np.array(ref), np.array(got), ends
 
 
-@pytest.mark.parametrize("mode", ["shared", "centralized"])
+@pytest.mark.parametrize("mode", ["shared", "ctde", "centralized"])
 def test_trained_policy_acts_as_recurrent_ppo_predict(runs, mode):
     """Over several episodes in a row (each env resets on its own), the loaded policy's actions are
     ``RecurrentPPO.predict``'s with the state carried and ``episode_start``."""
@@ -162,6 +164,30 @@ def test_trained_policy_acts_as_recurrent_ppo_predict(runs, mode):
     first = pol.act_batch(obs, core.state())
     second = pol.act_batch(obs, core.state())
     assert not np.allclose(first, second)
+
+
+def test_ctde_actor_reads_its_own_observation_and_the_critic_the_state(runs):
+    """Recurrent MAPPO: the actor's LSTM is sized by the own observation and its actions do not
+    change with the critic's part of the slot observation; the critic's values do."""
+    import torch as th
+
+    from train.learners.sb3.networks import CTDELstmPolicy
+
+    pol = load_policy(runs["ctde"], make_config(**CFG), num_envs=2)
+    net, L = pol.net, pol.layout
+    assert isinstance(net, CTDELstmPolicy) and L.critic_state_dim == 6
+    assert net.lstm_actor.input_size == L.actor_obs_dim == L.obs_dim
+    assert net.lstm_critic.input_size == L.slot_obs_dim == L.obs_dim + 6
+    x = th.as_tensor(np.random.default_rng(0).normal(size=(6, L.slot_obs_dim)), dtype=th.float32)
+    y = x.clone()
+    y[:, L.actor_obs_dim:] += 3.0
+    zeros = (th.zeros(1, 6, net.lstm_actor.hidden_size), th.zeros(1, 6, net.lstm_actor.hidden_size))
+    starts = th.ones(6)
+    with th.no_grad():
+        a = [net._predict(z, zeros, starts, deterministic=True)[0] for z in (x, y)]
+        v = [net.predict_values(z, zeros, starts) for z in (x, y)]
+    th.testing.assert_close(a[0], a[1])
+    assert not th.allclose(v[0], v[1])
 
 
 def episode(pol, steps=10, seed=5):

@@ -45,7 +45,7 @@ ACTIVATIONS = ("tanh", "relu")
 DEFAULT_RESIDUAL_SCALE = 0.5
 
 #: the modes a recurrent (LSTM) policy trains in (``recurrent``)
-RECURRENT_MODES = ("shared", "centralized")
+RECURRENT_MODES = ("shared", "centralized", "ctde")
 
 #: what the ``ctde`` critic reads of the global state besides the own observation (``critic_state``):
 #: every finger's last applied forces, or all of ``core.state()`` (runs written before the setting)
@@ -265,7 +265,8 @@ class TrainConfig(PPOSettings):
     """an LSTM policy (the methods shared-lstm and centralized-lstm): sb3-contrib's RecurrentPPO with
     MlpLstmPolicy (the observations pass through an LSTM, one for the actor and one for the critic,
     before the net_arch MLPs; its state is carried through each episode), the same PPO settings on
-    sequences of the rollout; shared and centralized modes with finger actions only, no residual,
+    sequences of the rollout; shared, centralized and ctde (the critic's LSTM reads the critic state too)
+    modes with finger actions only, no residual,
     overlap or fast_update (train/learners/sb3/recurrent.py)"""
     lstm_hidden_size: int = 64
     """recurrent: hidden units of the actor's and of the critic's LSTM (one layer each)"""

@@ -13,7 +13,9 @@ world-frame pose and reference and the time, which the value does not depend on 
 already holds the errors and the reference in the object frame), and with them the actor learned
 far slower than ``shared``'s (docs/results.md, "The centralized critic").
 
-``recurrent`` runs use sb3-contrib's ``MlpLstmPolicy`` (:class:`LstmPolicy`; :mod:`train.learners.sb3.recurrent`).
+``recurrent`` runs use sb3-contrib's ``MlpLstmPolicy`` (:class:`LstmPolicy`; :mod:`train.learners.sb3.recurrent`);
+in ``ctde`` mode :class:`CTDELstmPolicy`, whose actor LSTM reads the own observation and critic LSTM the
+slot observation.
 
 :func:`policy_kwargs` is the one description of a run's network (from its training settings), used
 to train it, to rebuild it when a run is loaded (:func:`build_sb3_policy`) and in the rollout worker.
@@ -33,8 +35,8 @@ from torch import nn
 from train.config.settings import TrainConfig
 from train.learners.sb3.layout import SlotLayout
 
-__all__ = ["SliceExtractor", "CTDEPolicy", "LstmPolicy", "ACTIVATION_MODULES", "policy_kwargs", "policy_class",
-           "build_sb3_policy"]
+__all__ = ["SliceExtractor", "CTDEPolicy", "LstmPolicy", "CTDELstmPolicy", "ACTIVATION_MODULES", "policy_kwargs",
+           "policy_class", "build_sb3_policy"]
 
 #: the torch module of each activation name stored in config.json
 ACTIVATION_MODULES: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
@@ -138,6 +140,29 @@ class LstmPolicy(MlpLstmPolicy):
         return th.flatten(out.transpose(0, 1), start_dim=0, end_dim=1), states
 
 
+class CTDELstmPolicy(LstmPolicy):
+    """:class:`LstmPolicy` for ``ctde`` (MAPPO with recurrent networks, Yu et al. 2022): the actor's
+    LSTM reads the first ``actor_obs_dim`` entries of the slot observation (the agent's own
+    observation, :class:`SliceExtractor`), the critic's LSTM all of it (``[own observation, the
+    critic's part of the state]``). Always ``share_features_extractor=False``."""
+
+    def __init__(self, observation_space: spaces.Box, action_space: spaces.Box, lr_schedule,
+                 actor_obs_dim: int, **kwargs: Any):
+        kwargs["share_features_extractor"] = False
+        self.actor_obs_dim = int(actor_obs_dim)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+        # sb3-contrib sizes both LSTMs by the (shared) features size: the actor's is rebuilt on its slice
+        self.features_extractor = self.pi_features_extractor = SliceExtractor(observation_space, self.actor_obs_dim)
+        self.lstm_actor = nn.LSTM(self.actor_obs_dim, self.lstm_actor.hidden_size,
+                                  num_layers=self.lstm_actor.num_layers, **self.lstm_kwargs)
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["actor_obs_dim"] = self.actor_obs_dim
+        return data
+
+
 def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
     """The SB3 ``policy_kwargs`` of a run: separate actor and critic MLPs of ``tc.net_arch``, its
     activation and initial log standard deviation (and the CTDE actor's input size; with
@@ -153,10 +178,11 @@ def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
 
 def policy_class(layout: SlotLayout, recurrent: bool = False) -> type[ActorCriticPolicy]:
     """SB3's ``ActorCriticPolicy`` (SB3's ``"MlpPolicy"``), :class:`CTDEPolicy` for ``ctde``, or
-    with ``recurrent`` :class:`LstmPolicy` (sb3-contrib's ``MlpLstmPolicy``; the modes it runs in,
+    with ``recurrent`` :class:`LstmPolicy` (sb3-contrib's ``MlpLstmPolicy``; :class:`CTDELstmPolicy`
+    for ``ctde``; the modes it runs in,
     ``RECURRENT_MODES``, are checked once, by :meth:`TrainConfig.validate`)."""
     if recurrent:
-        return LstmPolicy
+        return CTDELstmPolicy if layout.mode == "ctde" else LstmPolicy
     return CTDEPolicy if layout.mode == "ctde" else ActorCriticPolicy
 
 

@@ -4,8 +4,9 @@ A memoryless policy sees only the current errors; an LSTM can carry what the his
 the unknown friction (as the planner's adaptation does, eq. 28). ``recurrent`` trains sb3-contrib's
 ``RecurrentPPO("MlpLstmPolicy", ...)`` (:class:`RecurrentLeanPPO`; the policy is
 :class:`train.learners.sb3.networks.LstmPolicy`) in ``shared`` mode (one LSTM policy for every
-finger, one LSTM state per finger) or ``centralized`` mode (one LSTM state per environment), with
-finger actions.
+finger, one LSTM state per finger), ``ctde`` mode (the same actor; the critic's LSTM also reads
+the critic's part of the state, :class:`train.learners.sb3.networks.CTDELstmPolicy`: recurrent
+MAPPO) or ``centralized`` mode (one LSTM state per environment), with finger actions.
 
 The same as the MLP recipe: the training VecEnv stack
 (:func:`train.learners.sb3.venvs.build_training_venv`, with ``VecNormalize``), the PPO settings
@@ -23,10 +24,10 @@ orthogonal initialisation covers the MLPs and the heads only). The update is sb3
 environment boundaries, zero-padded and masked, and each sequence starts from the LSTM state
 stored when it was collected (and runs through the LSTM in one call, ``LstmPolicy``, not in
 sb3-contrib's loop over its steps). ``fast_update`` (the written-out MLP update) and ``overlap``
-(the rollout worker) do not apply and are refused, as are ``ctde`` (its critic has its own
-extractor), ``residual`` and the wrench action. The rollout is sb3-contrib's ``collect_rollouts``
-(a time-limit truncated slot is bootstrapped one forward pass at a time, not in one batched call as
-:class:`train.learners.sb3.lean_ppo.LeanPPO` does).
+(the rollout worker) do not apply and are refused, as are ``residual`` and the wrench action. The
+rollout is sb3-contrib's ``collect_rollouts`` (a time-limit truncated slot is bootstrapped one
+forward pass at a time, not in one batched call as :class:`train.learners.sb3.lean_ppo.LeanPPO`
+does).
 
 Execution: :class:`train.learners.sb3.trained.RecurrentTrainedPolicy` carries the actor's LSTM
 state per slot and zeroes it at ``reset(env_ids)``, what ``RecurrentPPO.predict`` does with
