@@ -280,6 +280,11 @@ class TrainConfig(PPOSettings):
     eq. 37, with each episode's finger friction; baselines.coordination.least_max_normal): it prices
     the force the fingers spend beyond what their wrench needs, not the wrench. Evaluations use
     the env's reward; with the wrench action the forces are the LP's own and the term is 0"""
+    smooth_coef: float = 0.0
+    """recurrent: the temporal smoothness term of CAPS (Mysore et al. 2021) in the PPO loss, smooth_coef
+    times the mean over consecutive steps of a sequence of ||mu(s_t+1) - mu(s_t)||^2, mu the actor's
+    mean action (action units): it prices a policy that changes its forces from step to step (0: off,
+    sb3-contrib's loss as it is)"""
     final_force_weight: float | None = None
     """a curriculum on the reward's force price, in training only: its weight moves linearly from the
     env's (reward_weights['force'], --force-weight) at step 0 to this value at timesteps, set at the
@@ -303,6 +308,11 @@ class TrainConfig(PPOSettings):
         _check_reals(self, (("residual_scale", 0.0, math.inf), ("clip_obs", 0.0, math.inf)))
         if not _is_real(self.excess_weight) or not math.isfinite(self.excess_weight) or self.excess_weight < 0:
             raise ValueError(f"excess_weight must be a non-negative finite number, got {self.excess_weight!r}")
+        if not _is_real(self.smooth_coef) or not math.isfinite(self.smooth_coef) or self.smooth_coef < 0:
+            raise ValueError(f"smooth_coef must be a non-negative finite number, got {self.smooth_coef!r}")
+        if self.smooth_coef and not self.recurrent:
+            raise ValueError(f"smooth_coef={self.smooth_coef!r} needs recurrent=True (an LSTM policy, whose "
+                             "minibatches hold consecutive steps)")
         if self.final_force_weight is not None:
             if not _is_real(self.final_force_weight) or not math.isfinite(self.final_force_weight) \
                     or self.final_force_weight < 0:

@@ -36,7 +36,7 @@ from train.config.settings import TrainConfig
 from train.learners.sb3.layout import SlotLayout
 
 __all__ = ["SliceExtractor", "CTDEPolicy", "LstmPolicy", "CTDELstmPolicy", "ACTIVATION_MODULES", "policy_kwargs",
-           "policy_class", "build_sb3_policy"]
+           "policy_class", "build_sb3_policy", "temporal_smoothness", "add_to_loss"]
 
 #: the torch module of each activation name stored in config.json
 ACTIVATION_MODULES: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
@@ -116,8 +116,41 @@ class CTDEPolicy(ActorCriticPolicy):
         return data
 
 
+def temporal_smoothness(mean_actions: th.Tensor, mask: th.Tensor, n_seq: int) -> th.Tensor:
+    """CAPS's temporal term (Mysore et al. 2021, squared): the mean over the consecutive valid steps
+    of each sequence of ``||mu_t+1 - mu_t||^2``; ``mean_actions`` (n_seq * L, A) and ``mask`` (n_seq *
+    L,) in sb3-contrib's padded sequence layout (row ``i * L + t``: step ``t`` of sequence ``i``)."""
+    mu = mean_actions.reshape(n_seq, -1, mean_actions.shape[-1])
+    valid = mask.reshape(n_seq, -1)
+    pairs = valid[:, 1:] & valid[:, :-1]
+    if not bool(pairs.any()):
+        return mu.sum() * 0.0
+    return (mu[:, 1:] - mu[:, :-1]).square().sum(-1)[pairs].mean()
+
+
+class _AddToLoss(th.autograd.Function):
+    """Identity on ``x`` whose backward also sends a gradient of 1 to ``term``: the loss ``x``
+    enters (once) gains ``term``, so a term joins sb3-contrib's PPO loss without rewriting its
+    ``train``."""
+
+    @staticmethod
+    def forward(ctx, x: th.Tensor, term: th.Tensor) -> th.Tensor:
+        ctx.term_shape = term.shape
+        return x.clone()
+
+    @staticmethod
+    def backward(ctx, grad: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        return grad, grad.new_ones(ctx.term_shape)
+
+
+def add_to_loss(x: th.Tensor, term: th.Tensor) -> th.Tensor:
+    """``x``, through which ``term`` is added to the loss ``x`` enters once (:class:`_AddToLoss`)."""
+    return _AddToLoss.apply(x, term)
+
+
 class LstmPolicy(MlpLstmPolicy):
-    """sb3-contrib's ``MlpLstmPolicy`` with the LSTM run over each whole sequence in one call.
+    """sb3-contrib's ``MlpLstmPolicy`` with the LSTM run over each whole sequence in one call, and
+    CAPS's temporal smoothness term (``smooth_coef``).
 
     sb3-contrib's recurrent rollout buffer cuts a minibatch into sequences at episode starts, so a
     sequence starts an episode at its first step only; zeroing the initial state of those sequences
@@ -125,7 +158,40 @@ class LstmPolicy(MlpLstmPolicy):
     computes with its loop over the steps (taken whenever a start is anywhere in the minibatch),
     equal up to float32 rounding (``tests/test_recurrent.py``), in half the time (the updates of
     ``centralized-lstm`` with the default recipe measured 1.9x faster on the 2-vCPU AMD EPYC). A
-    start later in a sequence (not from that buffer) goes through sb3-contrib's loop."""
+    start later in a sequence (not from that buffer) goes through sb3-contrib's loop.
+
+    ``smooth_coef > 0``: while :class:`train.learners.sb3.recurrent.RecurrentLeanPPO` updates, it
+    sets ``minibatch_mask`` (the padded minibatch's mask) and each ``evaluate_actions`` adds
+    ``smooth_coef * temporal_smoothness`` of its mean actions to the loss through the values (the
+    value loss is where they enter sb3-contrib's loss, once): the update's gradient is that of
+    sb3-contrib's loss plus that term, clipped together."""
+
+    def __init__(self, *args: Any, smooth_coef: float = 0.0, **kwargs: Any):
+        self.smooth_coef = float(smooth_coef)
+        #: the mask of the minibatch being updated (set by the trainer; None outside an update)
+        self.minibatch_mask: th.Tensor | None = None
+        #: the smoothness term of the last minibatch (for the logs)
+        self.last_smoothness: float | None = None
+        super().__init__(*args, **kwargs)
+
+    def _get_action_dist_from_latent(self, latent_pi: th.Tensor):
+        dist = super()._get_action_dist_from_latent(latent_pi)
+        self._mean_actions = dist.distribution.mean
+        return dist
+
+    def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor, lstm_states, episode_starts: th.Tensor):
+        values, log_prob, entropy = super().evaluate_actions(obs, actions, lstm_states, episode_starts)
+        if self.smooth_coef and self.minibatch_mask is not None:
+            term = temporal_smoothness(self._mean_actions, self.minibatch_mask, lstm_states.pi[0].shape[1])
+            self.last_smoothness = float(term.detach())
+            values = add_to_loss(values, self.smooth_coef * term)
+        return values, log_prob, entropy
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        if self.smooth_coef:
+            data["smooth_coef"] = self.smooth_coef
+        return data
 
     @staticmethod
     def _process_sequence(features: th.Tensor, lstm_states: tuple[th.Tensor, th.Tensor],
@@ -173,6 +239,8 @@ def policy_kwargs(tc: TrainConfig, layout: SlotLayout) -> dict[str, Any]:
         kw["actor_obs_dim"] = layout.actor_obs_dim
     if tc.recurrent:
         kw.update(lstm_hidden_size=tc.lstm_hidden_size, n_lstm_layers=1, shared_lstm=False, enable_critic_lstm=True)
+        if tc.smooth_coef:
+            kw["smooth_coef"] = tc.smooth_coef
     return kw
 
 

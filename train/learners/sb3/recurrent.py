@@ -65,4 +65,21 @@ class RecurrentLeanPPO(PhaseClock, RecurrentPPO):
 
     def train(self) -> None:
         with self._timed("update"):
-            super().train()
+            if not getattr(self.policy, "smooth_coef", 0.0):
+                super().train()
+                return
+            # smooth_coef: each minibatch's mask reaches the policy before its evaluate_actions
+            policy, get = self.policy, self.rollout_buffer.get
+
+            def masked(batch_size=None):
+                for data in get(batch_size):
+                    policy.minibatch_mask = data.mask > 1e-8
+                    yield data
+
+            self.rollout_buffer.get = masked
+            try:
+                super().train()
+            finally:
+                del self.rollout_buffer.get
+                policy.minibatch_mask = None
+            self.logger.record("train/smoothness", policy.last_smoothness)
