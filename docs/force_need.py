@@ -1,11 +1,13 @@
 """How much of each policy's force its own wrench needs (train.evaluation.force_need): per policy,
 the IQM over the evaluation episodes of the mean max normal force it used, of the least max normal
 force that applies the same wrench (the minimax distribution, eq. 36-37), and of the share of its
-force that cancels among the fingers instead of moving the object; with several runs of a method,
-also per method over the episodes of its runs pooled.
+force that cancels among the fingers instead of moving the object, of the least max normal force
+of its wrench averaged over ``--window`` control steps (5: 50 ms; what the wrench needs without its
+step-to-step variation) and of the mean change of a finger's normal force per step; with several
+runs of a method, also per method over the episodes of its runs pooled.
 
     python docs/force_need.py --policy baseline oracle RUN_DIR... [--task T --preset P] [--episodes 32]
-        [--split id|ood]
+        [--split id|ood] [--window 5]
 
 Policies and the configuration as for ``coop-push evaluate`` (a run's own config, each run with its
 own memory channels, on the same episodes); runs trained with other reward weights are taken as they
@@ -28,11 +30,21 @@ from train.evaluation.statistics import bootstrap_ci, iqm
 from train.learners.frameworks import policy_source
 from train.runs.run_dir import evaluation_config, read_run
 
+#: the figures of each episode (train.evaluation.force_need), their column headers and formats
+COLUMNS = ("mean_max_normal", "mean_needed_normal", "excess", "mean_needed_smooth", "normal_rate")
+HEADERS = ("mean max F_n used (N)", "needed for its wrench (N)", "share that cancels",
+           "needed for its WINDOW wrench (N)", "mean abs F_n change per step (N)")
+FORMATS = (".2f", ".2f", ".3f", ".2f", ".3f")
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_study_arguments(ap)
+    ap.add_argument("--window", type=int, default=5,
+                    help="control steps the wrench is averaged over for its smoothed need (default 5)")
     args = ap.parse_args(argv)
+    if args.window < 1:
+        ap.error(f"--window must be a positive int, got {args.window}")
     try:
         cfg = env_config_for(args.policy, args)
         seeds = evaluation_seeds(args.seed, args.episodes)
@@ -42,9 +54,8 @@ def main(argv: list[str] | None = None) -> int:
         for p, name in zip(args.policy, names, strict=True):
             own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
             print(f"evaluating {name} ...", file=sys.stderr, flush=True)
-            eps = force_need(policy_source(p, ignore_reward=True), own, seeds, options=opts)
-            rows.append((name, *(np.array([e[k] for e in eps]) for k in
-                                 ("mean_max_normal", "mean_needed_normal", "excess"))))
+            eps = force_need(policy_source(p, ignore_reward=True), own, seeds, options=opts, window=args.window)
+            rows.append((name, *(np.array([e[k] for e in eps]) for k in COLUMNS)))
             methods.append(p if p in POLICY_NAMES else read_run(p).label)
     except ValueError as e:
         print(f"force_need.py: error: {e}", file=sys.stderr)
@@ -54,19 +65,23 @@ def main(argv: list[str] | None = None) -> int:
         lo, hi = bootstrap_ci(x)
         return f"{iqm(x):{fmt}} [{lo:{fmt}}, {hi:{fmt}}]"
 
+    def cells(cols: tuple[np.ndarray, ...]) -> str:
+        return " | ".join(cell(x, f) for x, f in zip(cols, FORMATS, strict=True))
+
+    head = " | ".join(HEADERS).replace("WINDOW", f"{args.window}-step mean")
     print(f"task={cfg.task} preset={cfg.preset} split={args.split} episodes={len(seeds)} (IQM [95% bootstrap CI])")
-    print("| policy | mean max F_n used (N) | needed for its wrench (N) | share that cancels |")
-    print("| --- | --- | --- | --- |")
-    for name, used, needed, excess in rows:
-        print(f"| {name} | {cell(used, '.2f')} | {cell(needed, '.2f')} | {cell(excess, '.3f')} |")
+    print(f"| policy | {head} |")
+    print("| --- " * (len(HEADERS) + 1) + "|")
+    for name, *cols in rows:
+        print(f"| {name} | {cells(cols)} |")
     if len(set(methods)) < len(methods):
         print("\nper method (the episodes of its runs pooled):")
-        print("| method | runs | mean max F_n used (N) | needed for its wrench (N) | share that cancels |")
-        print("| --- | --- | --- | --- | --- |")
+        print(f"| method | runs | {head} |")
+        print("| --- " * (len(HEADERS) + 2) + "|")
         for m in dict.fromkeys(methods):
             mine = [r for r, k in zip(rows, methods, strict=True) if k == m]
-            used, needed, excess = (np.concatenate([r[i] for r in mine]) for i in (1, 2, 3))
-            print(f"| {m} | {len(mine)} | {cell(used, '.2f')} | {cell(needed, '.2f')} | {cell(excess, '.3f')} |")
+            pooled = tuple(np.concatenate([r[i] for r in mine]) for i in range(1, len(COLUMNS) + 1))
+            print(f"| {m} | {len(mine)} | {cells(pooled)} |")
     return 0
 
 

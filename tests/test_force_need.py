@@ -13,7 +13,7 @@ from baselines.coordination import minimax_distribution
 from coop_env import make_config
 from coop_env.geometry import grasp_matrix
 from train.config.seeds import evaluation_seeds
-from train.evaluation.force_need import force_need, needed_normal
+from train.evaluation.force_need import force_need, moving_mean, needed_normal
 from train.evaluation.protocol import evaluate_policy_on_seeds
 
 CFG = make_config(task="circle", preset="pressure", max_cycles=40)
@@ -64,12 +64,46 @@ def test_needed_force_is_at_most_the_force_used_and_a_squeeze_needs_none():
     assert F[0, 0::2].max() > base.max_normal[0] + 1.0
 
 
+def test_moving_mean_stays_inside_each_episode():
+    x = np.array([[0.0, 1.0], [1.0, 1.0], [2.0, np.nan], [3.0, np.nan], [4.0, np.nan]])
+    got = moving_mean(x, 3)
+    np.testing.assert_allclose(got[:, 0], [0.5, 1.0, 2.0, 3.0, 3.5])
+    np.testing.assert_allclose(got[:2, 1], [1.0, 1.0])  # never averaged with the ended steps
+    assert np.isnan(got[2:, 1]).all()
+    np.testing.assert_array_equal(moving_mean(x, 1), x)
+    with pytest.raises(ValueError, match="window"):
+        moving_mean(x, 0)
+
+
+def test_chattering_forces_need_more_than_their_mean_wrench():
+    """The planner's forces change little from step to step: the need of its averaged wrench is its
+    step need. A wrench alternating around a base every step needs more, step by step on average,
+    than its mean (the base; the need is convex in the wrench), which the smoothed figure reports."""
+    eps = force_need("baseline", CFG, evaluation_seeds(0, 2), window=3)
+    for e in eps:
+        assert e["mean_needed_smooth"] == pytest.approx(e["mean_needed_normal"], rel=0.01)
+        assert 0.0 <= e["normal_rate"] < 0.5
+    G = grasp_matrix(CFG.grasp.W, np.zeros(1))
+    lp = [minimax_distribution(G, np.array([w]), CFG.mu_f, CFG.f_max) for w in
+          ([2.0, -1.0, 0.01], [2.0, -1.0, 0.01 + 0.05], [2.0, -1.0, 0.01 - 0.05])]
+    T = 10  # the offset wrench alternates around the base: mean wrench = base
+    F = np.array([lp[1 + t % 2].forces.reshape(1, -1, 2) for t in range(T)])
+    tr = {"normal_forces": F[..., 0], "tangential_forces": F[..., 1]}
+    step = needed_normal(tr, CFG)[:, 0]
+    smooth = needed_normal({k: moving_mean(v, 2) for k, v in tr.items()}, CFG)[1:, 0]
+    np.testing.assert_allclose(smooth, lp[0].max_normal[0], rtol=1e-6)
+    assert step.mean() > lp[0].max_normal[0] + 0.01  # the need is convex in the wrench
+
+
 def test_script_prints_a_row_per_policy_and_refuses_bad_input(capsys):
     mod = importlib.util.module_from_spec(SPEC)
     SPEC.loader.exec_module(mod)
     assert mod.main(["--policy", "baseline", "pd-lp", "--episodes", "2", "--max-cycles", "30"]) == 0
     out = capsys.readouterr().out
     assert "| baseline |" in out and "| pd-lp |" in out and "share that cancels" in out
+    assert "needed for its 5-step mean wrench" in out and "change per step" in out
+    with pytest.raises(SystemExit):
+        mod.main(["--policy", "baseline", "--window", "0"])
     assert mod.main(["--policy", "no-such-policy", "--episodes", "2"]) == 2
     assert "no-such-policy is not a run" in capsys.readouterr().err
 
