@@ -69,12 +69,17 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     centralized-lstm-lin-f0.3) ARGS=(--method centralized-lstm-lin --force-weight 0.3) ;;
     centralized-lstm-lin-x1) ARGS=(--method centralized-lstm-lin --excess-weight 1) ;;
     centralized-lstm-lin-x3) ARGS=(--method centralized-lstm-lin --excess-weight 3) ;;
+    centralized-lstm-lin-x1-smooth1) ARGS=(--method centralized-lstm-lin --excess-weight 1 --smooth-coef 1) ;;
+    centralized-lstm-lin-smooth1) ARGS=(--method centralized-lstm-lin --smooth-coef 1) ;;
+    centralized-lstm-lin-f0.2to0.4) ARGS=(--method centralized-lstm-lin --final-force-weight 0.4) ;;
+    ctde-lstm-lin-f0.5) ARGS=(--method ctde-lstm-lin --force-weight 0.5) ;;
     shared-lstm) ARGS=(--method shared-lstm) ;;
     shared-lstm-f0.5) ARGS=(--method shared-lstm --force-weight 0.5) ;;
     shared-lstm-lin-f0.5) ARGS=(--method shared-lstm-lin --force-weight 0.5) ;;
     *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \
          "centralized-mem centralized-f0.3-mem centralized centralized-lstm centralized-lstm-lin" \
-         "centralized-lstm-lin-f0.3 centralized-lstm-lin-x1 centralized-lstm-lin-x3 shared-lstm shared-lstm-f0.5" \
+         "centralized-lstm-lin-f0.3 centralized-lstm-lin-x1 centralized-lstm-lin-x3 centralized-lstm-lin-x1-smooth1" \
+         "centralized-lstm-lin-smooth1 centralized-lstm-lin-f0.2to0.4 ctde-lstm-lin-f0.5 shared-lstm shared-lstm-f0.5" \
          "shared-lstm-lin-f0.5)" >&2; return 1 ;;
   esac
 }
