@@ -164,7 +164,10 @@ if has plot; then
     for task in "${PROBE_TASKS[@]}"; do reports+=("probes=$OUT/probes/$name/$task/report"); done
   done
   for task in "${WIN_TASKS[@]}"; do
-    for preset in "${WIN_PRESETS[@]}"; do reports+=("$OUT/win/$task-$preset/report"); done
+    for preset in "${WIN_PRESETS[@]}"; do
+      reports+=("$OUT/win/$task-$preset/report")
+      for r in "$OUT/win/$task-$preset"/report-*; do [ -d "$r" ] && reports+=("$r"); done  # one method's own reports
+    done
   done
   reports+=("$OUT/memory/report")
   existing=()
