@@ -238,12 +238,13 @@ class ForceWeightSchedule(BaseCallback):
 
     def __init__(self, venv: Any, final: float, total: int):
         super().__init__()
-        self.venv, self.start, self.final, self.total = venv, float(venv.cfg.reward_weights["force"]), final, total
+        self.venv, self.total = venv, total
+        self.schedule = LinearSchedule(float(venv.cfg.reward_weights["force"]), final, 1.0)
 
     def weight(self, num_timesteps: int) -> float:
-        """The force weight at ``num_timesteps`` of ``total``."""
-        p = min(max(num_timesteps / self.total, 0.0), 1.0)
-        return self.start + (self.final - self.start) * p
+        """The force weight at ``num_timesteps`` of ``total`` (SB3's linear schedule of the progress
+        remaining, as the learning rate's)."""
+        return self.schedule(1.0 - num_timesteps / self.total)
 
     def _on_rollout_start(self) -> None:
         self.venv.force_weight = self.weight(self.num_timesteps)
