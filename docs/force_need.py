@@ -20,15 +20,12 @@ import sys
 
 import numpy as np
 
-from baselines.policy import POLICY_NAMES
 from train.commands.common import add_study_arguments
-from train.commands.evaluate import env_config_for, policy_names
+from train.commands.evaluate import study_policies
 from train.config.seeds import evaluation_seeds
 from train.evaluation.force_need import force_need
 from train.evaluation.splits import split_options
 from train.evaluation.statistics import bootstrap_ci, iqm
-from train.learners.frameworks import policy_source
-from train.runs.run_dir import evaluation_config, read_run
 
 #: the figures of each episode (train.evaluation.force_need), their column headers and formats
 COLUMNS = ("mean_max_normal", "mean_needed_normal", "excess", "mean_needed_smooth", "normal_rate")
@@ -46,17 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.window < 1:
         ap.error(f"--window must be a positive int, got {args.window}")
     try:
-        cfg = env_config_for(args.policy, args)
+        cfg, jobs = study_policies(args.policy, args)
         seeds = evaluation_seeds(args.seed, args.episodes)
         opts = split_options(args.split, cfg, seeds)
-        names = policy_names(args.policy)
         rows, methods = [], []
-        for p, name in zip(args.policy, names, strict=True):
-            own = cfg if p in POLICY_NAMES else evaluation_config(read_run(p), cfg)
+        for name, method, src, own in jobs:
             print(f"evaluating {name} ...", file=sys.stderr, flush=True)
-            eps = force_need(policy_source(p, ignore_reward=True), own, seeds, options=opts, window=args.window)
+            eps = force_need(src, own, seeds, options=opts, window=args.window)
             rows.append((name, *(np.array([e[k] for e in eps]) for k in COLUMNS)))
-            methods.append(p if p in POLICY_NAMES else read_run(p).label)
+            methods.append(method)
     except ValueError as e:
         print(f"force_need.py: error: {e}", file=sys.stderr)
         return 2

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
+from pathlib import Path
 
 import pytest
 
@@ -167,3 +169,14 @@ def test_both_learners_take_the_shared_settings_under_one_spelling(capsys):
     assert RLlibConfig.from_dict(stored) == tc
     with pytest.raises(ValueError, match="'rllib' training settings"):
         TrainConfig.from_dict(tc.to_dict())
+
+
+def test_markdown_table_has_five_cells_per_row_and_matches_the_readme():
+    """The README's flag table is markdown_table()'s output, and a norm's bars in a meaning are
+    escaped so that no row gains a cell."""
+    from train.config.flags import markdown_table
+
+    table = markdown_table()
+    for row in table.splitlines():
+        assert len(re.split(r"(?<!\\)\|", row)) == 7, row
+    assert table in (Path(__file__).resolve().parents[1] / "README.md").read_text()

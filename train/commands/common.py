@@ -25,12 +25,14 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
                              "return column")
 
 
-def add_study_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--policy`` (analytic names or run directories), ``--episodes``, ``--seed`` and ``--split``
-    (one split: ``id`` or ``ood``), then the env flags: the arguments of the ``docs/`` studies that
-    evaluate policies on one split (``docs/force_need.py``, ``docs/tracking_phases.py``)."""
+def add_study_arguments(parser: argparse.ArgumentParser, split: bool = True) -> None:
+    """``--policy`` (analytic names or run directories), ``--episodes``, ``--seed`` and (``split``)
+    ``--split`` (one split: ``id`` or ``ood``), then the env flags: the arguments of the ``docs/``
+    studies that evaluate policies (``docs/force_need.py``, ``docs/tracking_phases.py``,
+    ``docs/held_out_factors.py``)."""
     parser.add_argument("--policy", nargs="+", required=True, help="analytic policy names or run directories")
     parser.add_argument("--episodes", type=int, default=32, help="evaluation episodes")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed list index")
-    parser.add_argument("--split", choices=tuple(s for s in SPLITS if s != "both"), default="id")
+    if split:
+        parser.add_argument("--split", choices=tuple(s for s in SPLITS if s != "both"), default="id")
     add_env_arguments(parser)

@@ -23,7 +23,7 @@ from train.learners.frameworks import policy_source
 from train.reports.tables import format_gap_table, format_table
 from train.runs.run_dir import evaluation_config, read_run
 
-__all__ = ["add_arguments", "run", "policy_names", "env_config_for"]
+__all__ = ["add_arguments", "run", "policy_names", "env_config_for", "study_policies"]
 
 
 def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
@@ -72,6 +72,22 @@ def env_config_for(policies: list[str], args: argparse.Namespace) -> EnvConfig:
     runs = [p for p in policies if p not in POLICY_NAMES]
     base = dict(read_run(runs[0]).meta["env_config"]) if runs else None
     return env_config_from_args(args, base=base)
+
+
+def study_policies(policies: list[str],
+                   args: argparse.Namespace) -> tuple[EnvConfig, list[tuple[str, str, Any, EnvConfig]]]:
+    """The env config (:func:`env_config_for`) and, per policy, ``(name in the tables, method,
+    policy source, its own env config)``: a run's label and its own config with the flags given
+    (reward weights ignored), an analytic policy's name and ``cfg``; for the ``docs/`` studies."""
+    cfg = env_config_for(policies, args)
+    jobs = []
+    for p, name in zip(policies, policy_names(policies), strict=True):
+        if p in POLICY_NAMES:
+            jobs.append((name, p, p, cfg))
+        else:
+            run_ = read_run(p)
+            jobs.append((name, run_.label, policy_source(p, ignore_reward=True), evaluation_config(run_, cfg)))
+    return cfg, jobs
 
 
 def run(args: argparse.Namespace) -> int:

@@ -172,6 +172,7 @@ def markdown_table() -> str:
         d, g = show(sb3, name), show(legacy, name)
         a, b = docs_sb3.get(name), docs_rllib.get(name)
         meaning = a or b if not (a and b and a != b) else f"train: {a}; rllib: {b}"
+        meaning = meaning.replace("|", "\\|")  # a norm's bars would end the cell
         rows.append(f"| `--{name.replace('_', '-')}` | {d} | {g if g != d else ''} | {show(rllib, name)} | "
                     f"{meaning} |")
     return "\n".join(rows)

@@ -167,7 +167,8 @@ class Method:
         """The name in reports and marl-eval files: :attr:`name`, with ``-fW`` when the run's
         ``env_config`` has a force weight ``W`` other than the default (``-fWtoV`` with either weight
         when the training moves it to ``V``, ``final_force_weight``), ``-xW`` when its ``training``
-        settings shape the reward with an excess-force weight ``W`` (``excess_weight``), ``-smoothC`` when
+        settings shape the reward with an excess-force weight ``W`` (``excess_weight``), ``-qW`` with a
+        quadratic position-error weight ``W`` (``pos_sq_weight``), ``-smoothC`` when
         the loss has the temporal smoothness term at ``C`` (``smooth_coef``), then ``-mem``
         when it has memory channels on (``memory``; runs that differ only in the channels' options
         share a label)."""
@@ -178,6 +179,8 @@ class Method:
         out += "" if w1 is None else (f"-f{w:g}" if out == self.name else "") + f"to{w1:g}"
         x = (training or {}).get("excess_weight") or 0.0
         out += f"-x{x:g}" if x else ""
+        q = (training or {}).get("pos_sq_weight") or 0.0
+        out += f"-q{q:g}" if q else ""
         c = (training or {}).get("smooth_coef") or 0.0
         out += f"-smooth{c:g}" if c else ""
         return out + ("-mem" if any(v not in (None, False) for v in (cfg.get("memory") or {}).values()) else "")

@@ -280,6 +280,12 @@ class TrainConfig(PPOSettings):
     eq. 37, with each episode's finger friction; baselines.coordination.least_max_normal): it prices
     the force the fingers spend beyond what their wrench needs, not the wrench. Evaluations use
     the env's reward; with the wrench action the forces are the LP's own and the term is 0"""
+    pos_sq_weight: float = 0.0
+    """reward shaping in training only: each step's reward less pos_sq_weight * (|e_p| /
+    REWARD_POS_SCALE)^2 (coop_env.layout; 5 cm), a quadratic price on the position error beside eq. 2's
+    exp(-|e_p| / REWARD_POS_SCALE), which is about linear at the errors of a tracking policy (< 1 cm):
+    it weighs the large errors of the transient as the rms error does. Evaluations use the env's
+    reward"""
     smooth_coef: float = 0.0
     """recurrent: the temporal smoothness term of CAPS (Mysore et al. 2021) in the PPO loss, smooth_coef
     times the mean over consecutive steps of a sequence of ||mu(s_t+1) - mu(s_t)||^2, mu the actor's
@@ -308,6 +314,8 @@ class TrainConfig(PPOSettings):
         _check_reals(self, (("residual_scale", 0.0, math.inf), ("clip_obs", 0.0, math.inf)))
         if not _is_real(self.excess_weight) or not math.isfinite(self.excess_weight) or self.excess_weight < 0:
             raise ValueError(f"excess_weight must be a non-negative finite number, got {self.excess_weight!r}")
+        if not _is_real(self.pos_sq_weight) or not math.isfinite(self.pos_sq_weight) or self.pos_sq_weight < 0:
+            raise ValueError(f"pos_sq_weight must be a non-negative finite number, got {self.pos_sq_weight!r}")
         if not _is_real(self.smooth_coef) or not math.isfinite(self.smooth_coef) or self.smooth_coef < 0:
             raise ValueError(f"smooth_coef must be a non-negative finite number, got {self.smooth_coef!r}")
         if self.smooth_coef and not self.recurrent:

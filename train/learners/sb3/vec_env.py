@@ -28,6 +28,9 @@ Excess-force shaping (``excess_weight > 0``, training only): each env's reward l
 ``excess_weight * excess_force() / F_scale``, the force the fingers spent beyond the least that
 applies their wrench (eq. 37).
 
+Quadratic position-error shaping (``pos_sq_weight > 0``, training only): each env's reward less
+``pos_sq_weight * (|e_p| / REWARD_POS_SCALE)^2``.
+
 Force-price curriculum (:attr:`CoopPushVecEnv.force_weight`, training only): setting it to ``w``
 subtracts ``(w - w_env) * max_i F_in / F_scale`` from each env's reward, so the team reward's force
 term is priced at ``w`` instead of the env's ``reward_weights['force']``.
@@ -56,7 +59,7 @@ from stable_baselines3.common.vec_env.util import obs_space_info
 from baselines.coordination import least_max_normal
 from baselines.policy import make_policy
 from coop_env import CoopPushCore, EnvConfig, make_config
-from coop_env.layout import agent_names
+from coop_env.layout import REWARD_POS_SCALE, agent_names
 from train.config.settings import DEFAULT_RESIDUAL_SCALE
 from train.learners.sb3.layout import SlotLayout
 
@@ -93,16 +96,16 @@ class CoopPushVecEnv(VecEnv):
                  residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
                  seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
                  stagger: bool = False, critic_state: str = "forces", excess_weight: float = 0.0,
-                 **kwargs: Any):
+                 pos_sq_weight: float = 0.0, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if config is not None and kwargs:
             raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
         if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
             raise ValueError(f"residual_scale must be a positive number, got {residual_scale!r}")
-        if isinstance(excess_weight, bool) or not isinstance(excess_weight, (int, float)) \
-                or not np.isfinite(excess_weight) or excess_weight < 0:
-            raise ValueError(f"excess_weight must be a non-negative finite number, got {excess_weight!r}")
+        for name, w in (("excess_weight", excess_weight), ("pos_sq_weight", pos_sq_weight)):
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w < 0:
+                raise ValueError(f"{name} must be a non-negative finite number, got {w!r}")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                                  or seed < 0):
             raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
@@ -120,6 +123,7 @@ class CoopPushVecEnv(VecEnv):
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
         self.excess_weight = float(excess_weight)
+        self.pos_sq_weight = float(pos_sq_weight)
         self._force_extra = 0.0  # force_weight less the env's
         self.render_mode = None
         self.slots_per_env = layout.slots_per_env
@@ -191,7 +195,9 @@ class CoopPushVecEnv(VecEnv):
             raise RuntimeError("step_wait() called without step_async()")
         a = self.applied_actions(self._actions)
         self._actions = None
-        obs, reward, terminated, truncated, _info = self.core.step(a)
+        obs, reward, terminated, truncated, info = self.core.step(a)
+        if self.pos_sq_weight:
+            reward = reward - self.pos_sq_weight * (info["pos_err"] / REWARD_POS_SCALE) ** 2
         if self.excess_weight:
             reward = reward - self.excess_weight * self.excess_force() / self.cfg.force_scale
         if self._force_extra:
