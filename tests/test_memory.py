@@ -237,6 +237,17 @@ def memory_runs(tmp_path_factory):
     return root
 
 
+def assert_same_scores(a: dict, b: dict) -> None:
+    """Nested metric dicts equal up to float rounding (numpy's sums may differ in the last digit with
+    an array's layout, which the batch of a joint evaluation changes)."""
+    assert a.keys() == b.keys()
+    for k in a:
+        if isinstance(a[k], dict):
+            assert_same_scores(a[k], b[k])
+        else:
+            assert a[k] == pytest.approx(b[k], rel=1e-12, abs=1e-15), k
+
+
 def test_compare_evaluates_runs_with_and_without_memory_on_the_same_episodes(memory_runs, tmp_path) -> None:
     """A run with the channels and one without, in one comparison: each observes its own layout,
     the one without scores as it does alone, and the labels tell them apart."""
@@ -248,7 +259,7 @@ def test_compare_evaluates_runs_with_and_without_memory_on_the_same_episodes(mem
                    verbose=False)
     alone = compare([memory_runs / "plain"], tmp_path / "alone", episodes=2, n_boot=50, verbose=False)
     assert set(both["aggregates"]) == {"baseline", "centralized-mem", "centralized"}
-    assert both["aggregates"]["centralized"] == alone["aggregates"]["centralized"]
+    assert_same_scores(both["aggregates"]["centralized"], alone["aggregates"]["centralized"])
     rows = json.loads((tmp_path / "both" / "results.json").read_text())["runs"]
     assert [r["method"] for r in rows] == ["centralized-mem", "centralized"]
 
@@ -267,8 +278,8 @@ def test_evaluate_takes_runs_with_and_without_memory_in_one_call(memory_runs, ca
     mem, plain = str(memory_runs / "mem"), str(memory_runs / "plain")
     together = results("baseline", mem, plain)
     assert set(together) == {"baseline", "mem", "plain"}
-    assert together["plain"] == results(plain)["plain"]
-    assert together["mem"] == results(mem)["mem"]
+    assert_same_scores(together["plain"], results(plain)["plain"])
+    assert_same_scores(together["mem"], results(mem)["mem"])
 
 
 def test_evaluation_config_takes_only_the_runs_memory() -> None:

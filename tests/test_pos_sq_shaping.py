@@ -23,7 +23,8 @@ def test_shaping_subtracts_the_weighted_squared_error_and_nothing_else(cls, mode
     position error (the core's, one per env, on every slot), and the episodes are the same."""
     rng = np.random.default_rng(1)
     plain = cls(4, config=CFG, mode=mode, seed=5)
-    shaped = cls(4, config=CFG, mode=mode, seed=5, pos_sq_weight=3.0)
+    shaped = cls(4, config=CFG, mode=mode, seed=5)
+    shaped.pos_sq_weight = 3.0
     spe = plain.slots_per_env
     plain.reset(), shaped.reset()
     errs = []
@@ -46,8 +47,10 @@ def test_shaping_subtracts_the_weighted_squared_error_and_nothing_else(cls, mode
 
 @pytest.mark.parametrize("bad", [-1.0, float("inf"), True, "1"])
 def test_bad_pos_sq_weight_is_refused_naming_it(bad):
+    venv = CoopPushVecEnv(2, config=CFG, mode="centralized")
     with pytest.raises(ValueError, match="pos_sq_weight"):
-        CoopPushVecEnv(2, config=CFG, mode="centralized", pos_sq_weight=bad)
+        venv.pos_sq_weight = bad
+    assert venv.pos_sq_weight == 0.0
     with pytest.raises(ValueError, match="pos_sq_weight"):
         TrainConfig(mode="centralized", pos_sq_weight=bad).validate()
 

@@ -28,7 +28,7 @@ Excess-force shaping (``excess_weight > 0``, training only): each env's reward l
 ``excess_weight * excess_force() / F_scale``, the force the fingers spent beyond the least that
 applies their wrench (eq. 37).
 
-Quadratic position-error shaping (``pos_sq_weight > 0``, training only): each env's reward less
+Quadratic position-error shaping (:attr:`CoopPushVecEnv.pos_sq_weight` set > 0, training only): each env's reward less
 ``pos_sq_weight * (|e_p| / REWARD_POS_SCALE)^2``.
 
 Force-price curriculum (:attr:`CoopPushVecEnv.force_weight`, training only): setting it to ``w``
@@ -72,6 +72,12 @@ def make_baseline_policy(cfg: EnvConfig, num_envs: int, core: CoopPushCore | Non
     return make_policy("baseline", cfg, num_envs, core=core)
 
 
+def _check_weight(name: str, w: Any) -> None:
+    """``ValueError`` naming ``name`` unless ``w`` is a non-negative finite number."""
+    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not np.isfinite(w) or w < 0:
+        raise ValueError(f"{name} must be a non-negative finite number, got {w!r}")
+
+
 class CoopPushVecEnv(VecEnv):
     """SB3 ``VecEnv`` on one batched core (see the module docstring for the slot layout).
 
@@ -96,16 +102,14 @@ class CoopPushVecEnv(VecEnv):
                  residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
                  seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
                  stagger: bool = False, critic_state: str = "forces", excess_weight: float = 0.0,
-                 pos_sq_weight: float = 0.0, **kwargs: Any):
+                 **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if config is not None and kwargs:
             raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
         if not (isinstance(residual_scale, (int, float)) and residual_scale > 0):
             raise ValueError(f"residual_scale must be a positive number, got {residual_scale!r}")
-        for name, w in (("excess_weight", excess_weight), ("pos_sq_weight", pos_sq_weight)):
-            if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w < 0:
-                raise ValueError(f"{name} must be a non-negative finite number, got {w!r}")
+        _check_weight("excess_weight", excess_weight)
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                                  or seed < 0):
             raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
@@ -123,7 +127,7 @@ class CoopPushVecEnv(VecEnv):
         self.residual = bool(residual)
         self.residual_scale = float(residual_scale)
         self.excess_weight = float(excess_weight)
-        self.pos_sq_weight = float(pos_sq_weight)
+        self._pos_sq_weight = 0.0
         self._force_extra = 0.0  # force_weight less the env's
         self.render_mode = None
         self.slots_per_env = layout.slots_per_env
@@ -196,8 +200,8 @@ class CoopPushVecEnv(VecEnv):
         a = self.applied_actions(self._actions)
         self._actions = None
         obs, reward, terminated, truncated, info = self.core.step(a)
-        if self.pos_sq_weight:
-            reward = reward - self.pos_sq_weight * (info["pos_err"] / REWARD_POS_SCALE) ** 2
+        if self._pos_sq_weight:
+            reward = reward - self._pos_sq_weight * (info["pos_err"] / REWARD_POS_SCALE) ** 2
         if self.excess_weight:
             reward = reward - self.excess_weight * self.excess_force() / self.cfg.force_scale
         if self._force_extra:
@@ -235,6 +239,17 @@ class CoopPushVecEnv(VecEnv):
         return np.maximum(forces[..., 0].max(axis=1) - need, 0.0)
 
     @property
+    def pos_sq_weight(self) -> float:
+        """The weight of the training-only quadratic position-error term (``TrainConfig.pos_sq_weight``;
+        0 unless set)."""
+        return self._pos_sq_weight
+
+    @pos_sq_weight.setter
+    def pos_sq_weight(self, w: float) -> None:
+        _check_weight("pos_sq_weight", w)
+        self._pos_sq_weight = float(w)
+
+    @property
     def force_weight(self) -> float:
         """The weight of ``max_i F_in / F_scale`` in the training reward: the env's
         ``reward_weights['force']`` unless set (the curriculum of ``TrainConfig.final_force_weight``)."""
@@ -242,8 +257,7 @@ class CoopPushVecEnv(VecEnv):
 
     @force_weight.setter
     def force_weight(self, w: float) -> None:
-        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not np.isfinite(w) or w < 0:
-            raise ValueError(f"force_weight must be a non-negative finite number, got {w!r}")
+        _check_weight("force_weight", w)
         self._force_extra = float(w) - self.cfg.reward_weights["force"]
 
     def close(self) -> None:

@@ -33,8 +33,8 @@ def build_training_venv(env_cfg: EnvConfig, tc: TrainConfig, seed: int) -> tuple
     wrapped in ``VecMonitor`` and ``VecNormalize``."""
     venv0 = vec_env_class(tc)(tc.n_envs, config=env_cfg, mode=tc.mode, residual=tc.residual,
                               residual_scale=tc.residual_scale, seed=seed, stagger=tc.stagger,
-                              critic_state=tc.critic_state, excess_weight=tc.excess_weight,
-                              pos_sq_weight=tc.pos_sq_weight)
+                              critic_state=tc.critic_state, excess_weight=tc.excess_weight)
+    venv0.pos_sq_weight = tc.pos_sq_weight
     venv = VecNormalize(VecMonitor(venv0), norm_obs=tc.norm_obs, norm_reward=tc.norm_reward,
                         gamma=tc.gamma, clip_obs=tc.clip_obs)
     return venv0, venv

@@ -146,14 +146,14 @@ class WrenchVecEnv(CoopPushVecEnv):
                  residual: bool = False, residual_scale: float = DEFAULT_RESIDUAL_SCALE,
                  seed: int | None = None, fixed_seed: bool = False, baseline_policy: Any = None,
                  stagger: bool = False, critic_state: str = "forces", excess_weight: float = 0.0,
-                 pos_sq_weight: float = 0.0, **kwargs: Any):
+                 **kwargs: Any):
         if config is not None and kwargs:
             raise ValueError(f"give either config or configuration keywords, not both (got {sorted(kwargs)})")
         cfg = check_wrench_config(config if config is not None else make_config(**kwargs))
         super().__init__(num_envs, config=cfg, mode=mode, residual=residual,
                          residual_scale=residual_scale, seed=seed, fixed_seed=fixed_seed,
                          baseline_policy=baseline_policy, stagger=stagger, critic_state=critic_state,
-                         excess_weight=excess_weight, pos_sq_weight=pos_sq_weight)
+                         excess_weight=excess_weight)
         self.wrench_map = WrenchMap(cfg, self.n_sim_envs, residual, residual_scale,
                                     planner=self.base_policy)
 
