@@ -238,8 +238,8 @@ def memory_runs(tmp_path_factory):
 
 
 def assert_same_scores(a: dict, b: dict) -> None:
-    """Nested metric dicts equal up to float rounding (numpy's sums may differ in the last digit with
-    an array's layout, which the batch of a joint evaluation changes)."""
+    """Nested metric dicts equal up to float rounding: with the dependencies installed on 2026-12-25
+    a run scored beside another differs from the same run alone in the last digit (not isolated)."""
     assert a.keys() == b.keys()
     for k in a:
         if isinstance(a[k], dict):

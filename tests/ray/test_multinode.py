@@ -2,6 +2,7 @@
 (Ray's actor table says so), and a sweep survives losing the second node."""
 
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -26,9 +27,13 @@ def _actors(cluster, cls=None):
 
 @pytest.mark.multinode
 def test_two_node_cluster_rllib_and_sweep_survive_node_loss(tmp_path):
+    from ray._private.utils import get_ray_address_file
     from ray.cluster_utils import Cluster
 
     temp = tempfile.mkdtemp(prefix="cpr-", dir="/tmp")  # short: Ray's socket paths are limited
+    # Cluster writes its address file into Ray's default temp dir whatever temp_dir says, and fails
+    # on a machine where no Ray has made that dir yet
+    os.makedirs(os.path.dirname(get_ray_address_file(None)), exist_ok=True)
     cluster = Cluster(initialize_head=True, shutdown_at_exit=True, head_node_args=dict(
         num_cpus=1, node_ip_address="127.0.0.1", include_dashboard=False, temp_dir=temp,
         _system_config=SYSTEM_CONFIG))
