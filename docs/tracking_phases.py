@@ -27,13 +27,11 @@ from baselines.hinf import critically_damped_gains
 from baselines.policy import POLICY_NAMES, make_policy
 from coop_env.config import EnvConfig
 from train.commands.common import add_study_arguments
-from train.commands.evaluate import env_config_for, policy_names
+from train.commands.evaluate import study_policies
 from train.config.seeds import evaluation_seeds
 from train.evaluation.protocol import evaluate_policy_on_seeds
 from train.evaluation.splits import split_options
 from train.evaluation.statistics import bootstrap_ci, iqm
-from train.learners.frameworks import policy_source
-from train.runs.run_dir import evaluation_config, read_run
 
 #: the per-episode columns, in table order: (key, header, format)
 COLUMNS = (("rms_pos_err", "rms pos err (cm)", ".3f"), ("mean_max_normal", "mean max F_n (N)", ".2f"),
@@ -80,20 +78,13 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"transient must be a finite number of seconds > 0, got {args.transient}")
         if not math.isfinite(args.rho) or args.rho <= 0:
             raise ValueError(f"rho must be a finite number > 0, got {args.rho}")
-        cfg = env_config_for(args.policy, args)
+        cfg, given = study_policies(args.policy, args)
         seeds = evaluation_seeds(args.seed, args.episodes)
         opts = split_options(args.split, cfg, seeds)
         steps = max(1, round(args.transient / cfg.control_dt))
-        names = policy_names(args.policy)
         jobs: list[tuple[str, str, Any, EnvConfig]] = [("baseline", "baseline", "baseline", cfg),
                                                        ("oracle", "oracle", "oracle", cfg)]
-        for p, name in zip(args.policy, names, strict=True):
-            if p in POLICY_NAMES:
-                if p not in ("baseline", "oracle"):
-                    jobs.append((name, p, p, cfg))
-            else:
-                run = read_run(p)
-                jobs.append((name, run.label, policy_source(p, ignore_reward=True), evaluation_config(run, cfg)))
+        jobs += [j for j in given if j[2] not in ("baseline", "oracle")]
         for w in args.bandwidth:
             critically_damped_gains(w)  # refuse a bad bandwidth before any evaluation
             for p in args.policy:
