@@ -213,3 +213,29 @@ def test_tradeoff_points_keep_presets_of_one_task_apart():
     assert list(pts) == ["circle/paper", "circle/pressure"]  # each against its own oracle
     assert pts["circle/paper"]["a: m"]["id"]["force_ratio"] == pytest.approx(1.1)
     assert pts["circle/pressure"]["b: m"]["id"]["force_ratio"] == pytest.approx(5.5 / 6)
+
+
+def _episodes_csv(path, rows) -> None:
+    with open(path, "w") as f:
+        f.write("method,run,split,rms_pos_err,mean_max_normal,success\n")
+        f.writelines(",".join(map(str, r)) + "\n" for r in rows)
+
+
+def test_per_run_table_gives_each_runs_ratios_and_held_out_success(tmp_path, capsys):
+    rep = tmp_path / "cell" / "report"
+    rep.mkdir(parents=True)
+    (rep / "results.json").write_text(json.dumps(_results("circle", "m", 0.2, 5.5)))
+    rows = [("baseline", "baseline", "id", 0.004, 9.0, 1), ("oracle", "oracle", "id", 0.004, 5.0, 1)]
+    rows += [("m", "/x/m-s0", "id", 0.002, 5.0, 1), ("m", "/x/m-s0", "ood", 0.009, 9.0, 0),
+             ("m", "/x/m-s0", "ood", 0.001, 9.0, 1), ("m", "/x/m-s1", "id", 0.001, 6.0, 1),
+             ("m", "/x/m-s1", "ood", 0.001, 9.0, 1)]
+    _episodes_csv(rep / "episodes.csv", rows)
+    lines = results_long_plot.per_run_table(str(rep)).splitlines()
+    assert lines[2:] == ["| m | m-s0 | 0.50x | 1.00x | 0.50 |", "| m | m-s1 | 0.25x | 1.20x | 1.00 |"]
+    results_long_plot.main(["--out", str(tmp_path / "p.png"), "--per-run", str(rep)])
+    assert "| m | m-s1 | 0.25x | 1.20x | 1.00 |" in capsys.readouterr().out
+    _episodes_csv(rep / "episodes.csv", rows[1:])
+    with pytest.raises(ValueError, match="baseline"):
+        results_long_plot.per_run_table(str(rep))
+    with pytest.raises(ValueError, match="episodes.csv"):
+        results_long_plot.per_run_table(str(tmp_path))
