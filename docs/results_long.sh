@@ -74,6 +74,7 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     centralized-lstm-lin-f0.05-x1-smooth1) ARGS=(--method centralized-lstm-lin --excess-weight 1 --smooth-coef 1 --force-weight 0.05) ;;
     centralized-lstm-lin-x1-q5-smooth1) ARGS=(--method centralized-lstm-lin --excess-weight 1 --smooth-coef 1 --pos-sq-weight 5) ;;
     centralized-lstm-lin-x1-q20-smooth1) ARGS=(--method centralized-lstm-lin --excess-weight 1 --smooth-coef 1 --pos-sq-weight 20) ;;
+    centralized-lstm-lin-x1-q40-smooth1) ARGS=(--method centralized-lstm-lin --excess-weight 1 --smooth-coef 1 --pos-sq-weight 40) ;;
     centralized-lstm-lin-smooth1) ARGS=(--method centralized-lstm-lin --smooth-coef 1) ;;
     centralized-lstm-lin-f0.2to0.4) ARGS=(--method centralized-lstm-lin --final-force-weight 0.4) ;;
     ctde-lstm-lin-f0.5) ARGS=(--method ctde-lstm-lin --force-weight 0.5) ;;
@@ -86,7 +87,7 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
          "centralized-mem centralized-f0.3-mem centralized centralized-lstm centralized-lstm-lin" \
          "centralized-lstm-lin-f0.3 centralized-lstm-lin-x1 centralized-lstm-lin-x3 centralized-lstm-lin-x1-smooth1" \
          "centralized-lstm-lin-f0.1-x1-smooth1 centralized-lstm-lin-f0.05-x1-smooth1" \
-         "centralized-lstm-lin-x1-q5-smooth1 centralized-lstm-lin-x1-q20-smooth1" \
+         "centralized-lstm-lin-x1-q5-smooth1 centralized-lstm-lin-x1-q20-smooth1 centralized-lstm-lin-x1-q40-smooth1" \
          "centralized-lstm-lin-smooth1 centralized-lstm-lin-f0.2to0.4 ctde-lstm-lin-f0.5 ctde-lstm-lin-f0.5-q20" \
          "ctde-lstm-lin-f0.5-x1-q20-smooth1 shared-lstm shared-lstm-f0.5" \
          "shared-lstm-lin-f0.5)" >&2; return 1 ;;
