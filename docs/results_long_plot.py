@@ -24,12 +24,18 @@ from train.evaluation.statistics import iqm
 from train.reports.plots import TRADEOFF_POINTS, tradeoff_plot
 
 
+def report_dir(item: str) -> Path:
+    """The directory of a ``[LABEL=]DIR`` argument."""
+    label, sep, d = item.partition("=")
+    return Path(d if sep else item)
+
+
 def read_reports(items: list[str]) -> list[tuple[str, dict]]:
     """``(label, results.json)`` of each ``[LABEL=]DIR``."""
     out = []
     for item in items:
-        label, sep, d = item.partition("=")
-        path = Path(d if sep else item)
+        label, sep, _ = item.partition("=")
+        path = report_dir(item)
         if not (path / "results.json").is_file():
             raise ValueError(f"report {item!r}: expected a comparison output directory with results.json")
         out.append((label if sep else path.parent.name, json.loads((path / "results.json").read_text())))
@@ -55,7 +61,7 @@ def per_run_table(report: str) -> str:
     directory): the IQM over its episodes of the RMS position error / the planner's and of the mean
     max normal force / the oracle's (on the preset's friction, the analytic IQMs over their own
     episodes) and its success rate on held-out friction where the report has that split."""
-    path = Path(report.partition("=")[2] or report) / "episodes.csv"
+    path = report_dir(report) / "episodes.csv"
     if not path.is_file():
         raise ValueError(f"report {report!r}: expected a comparison output directory with episodes.csv")
     with open(path, newline="") as f:
