@@ -81,6 +81,7 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     ctde-lstm-lin-f0.5-q20) ARGS=(--method ctde-lstm-lin --force-weight 0.5 --pos-sq-weight 20) ;;
     ctde-lstm-lin-f0.5-x1-q20-smooth1) ARGS=(--method ctde-lstm-lin --force-weight 0.5 --excess-weight 1 --pos-sq-weight 20 --smooth-coef 1) ;;
     ctde-lstm-lin-f0.5-x1-q40-smooth1) ARGS=(--method ctde-lstm-lin --force-weight 0.5 --excess-weight 1 --pos-sq-weight 40 --smooth-coef 1) ;;
+    ctde-lstm-lin-f0.5-theta1-x1-q20-smooth1) ARGS=(--method ctde-lstm-lin --force-weight 0.5 --reward-weights '{"theta": 1.0}' --excess-weight 1 --pos-sq-weight 20 --smooth-coef 1) ;;
     shared-lstm) ARGS=(--method shared-lstm) ;;
     shared-lstm-f0.5) ARGS=(--method shared-lstm --force-weight 0.5) ;;
     shared-lstm-lin-f0.5) ARGS=(--method shared-lstm-lin --force-weight 0.5) ;;
@@ -90,7 +91,8 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
          "centralized-lstm-lin-f0.1-x1-smooth1 centralized-lstm-lin-f0.05-x1-smooth1" \
          "centralized-lstm-lin-x1-q5-smooth1 centralized-lstm-lin-x1-q20-smooth1 centralized-lstm-lin-x1-q40-smooth1" \
          "centralized-lstm-lin-smooth1 centralized-lstm-lin-f0.2to0.4 ctde-lstm-lin-f0.5 ctde-lstm-lin-f0.5-q20" \
-         "ctde-lstm-lin-f0.5-x1-q20-smooth1 ctde-lstm-lin-f0.5-x1-q40-smooth1 shared-lstm shared-lstm-f0.5" \
+         "ctde-lstm-lin-f0.5-x1-q20-smooth1 ctde-lstm-lin-f0.5-x1-q40-smooth1 ctde-lstm-lin-f0.5-theta1-x1-q20-smooth1" \
+         "shared-lstm shared-lstm-f0.5" \
          "shared-lstm-lin-f0.5)" >&2; return 1 ;;
   esac
 }

@@ -33,6 +33,8 @@ def test_a_methods_flags_select_it_and_its_run_dir_bears_its_name(name):
     mem = make_config(reward_weights={"force": 1.0}, memory={"last_force": True}).to_dict()
     assert m.label(mem) == f"{name}-f1-mem"  # runs that differ only in memory do not share a label
     assert m.label(make_config(memory={"integral_tau": 0.5}).to_dict()) == f"{name}-mem"
+    heading = make_config(reward_weights={"force": 0.5, "theta": 1.0}).to_dict()
+    assert m.label(heading) == f"{name}-f0.5-theta1"  # a heavier heading term does not share a label
 
 
 def test_the_table_holds_every_learned_method_once():

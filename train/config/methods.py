@@ -166,7 +166,8 @@ class Method:
     def label(self, env_config: dict[str, Any] | None = None, training: dict[str, Any] | None = None) -> str:
         """The name in reports and marl-eval files: :attr:`name`, with ``-fW`` when the run's
         ``env_config`` has a force weight ``W`` other than the default (``-fWtoV`` with either weight
-        when the training moves it to ``V``, ``final_force_weight``), ``-xW`` when its ``training``
+        when the training moves it to ``V``, ``final_force_weight``), ``-KEYW`` for each other reward
+        weight ``KEY`` (``pos``, ``termination``, ``theta``) other than the default, ``-xW`` when its ``training``
         settings shape the reward with an excess-force weight ``W`` (``excess_weight``), ``-qW`` with a
         quadratic position-error weight ``W`` (``pos_sq_weight``), ``-smoothC`` when
         the loss has the temporal smoothness term at ``C`` (``smooth_coef``), then ``-mem``
@@ -177,6 +178,9 @@ class Method:
         out = self.name if w == DEFAULT_REWARD_WEIGHTS["force"] else f"{self.name}-f{w:g}"
         w1 = (training or {}).get("final_force_weight")
         out += "" if w1 is None else (f"-f{w:g}" if out == self.name else "") + f"to{w1:g}"
+        rw = cfg.get("reward_weights") or {}
+        out += "".join(f"-{k}{rw[k]:g}" for k in sorted(rw)
+                       if k != "force" and rw[k] != DEFAULT_REWARD_WEIGHTS[k])
         x = (training or {}).get("excess_weight") or 0.0
         out += f"-x{x:g}" if x else ""
         q = (training or {}).get("pos_sq_weight") or 0.0
