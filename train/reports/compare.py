@@ -2,8 +2,9 @@
 
 Runs (directories of ``coop-push train`` or ``coop-push rllib``, loaded through
 :func:`train.learners.frameworks.load_policy`) are grouped into methods by their name in reports
-(:attr:`train.runs.run_dir.Run.label`: the method's one name, with ``-fW`` for a non-default force
-weight and ``-mem`` for memory channels); the runs of a method are its training seeds. Every run and
+(:attr:`train.runs.run_dir.Run.label`: the method's one name with its non-default settings, e.g.
+``-fW`` for a force weight, ``-thetaW`` for a heading weight and ``-mem`` for memory channels); the runs
+of a method are its training seeds. Every run and
 every analytic policy is evaluated by :func:`train.evaluation.protocol.evaluate_policy_on_seeds` on
 the same episodes (:func:`train.config.seeds.evaluation_seeds`; a run with other memory channels than
 the first run's observes its own, :func:`train.runs.run_dir.evaluation_config`), and summarised with the
