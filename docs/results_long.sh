@@ -85,15 +85,8 @@ probe_args() {  # probe_args NAME: the training flags of probe NAME, in ARGS
     shared-lstm) ARGS=(--method shared-lstm) ;;
     shared-lstm-f0.5) ARGS=(--method shared-lstm --force-weight 0.5) ;;
     shared-lstm-lin-f0.5) ARGS=(--method shared-lstm-lin --force-weight 0.5) ;;
-    *) echo "unknown probe $1 (known: shared-f0.5 shared-f0.5-mem shared-f1-mem shared-mem shared" \
-         "centralized-mem centralized-f0.3-mem centralized centralized-lstm centralized-lstm-lin" \
-         "centralized-lstm-lin-f0.3 centralized-lstm-lin-x1 centralized-lstm-lin-x3 centralized-lstm-lin-x1-smooth1" \
-         "centralized-lstm-lin-f0.1-x1-smooth1 centralized-lstm-lin-f0.05-x1-smooth1" \
-         "centralized-lstm-lin-x1-q5-smooth1 centralized-lstm-lin-x1-q20-smooth1 centralized-lstm-lin-x1-q40-smooth1" \
-         "centralized-lstm-lin-smooth1 centralized-lstm-lin-f0.2to0.4 ctde-lstm-lin-f0.5 ctde-lstm-lin-f0.5-q20" \
-         "ctde-lstm-lin-f0.5-x1-q20-smooth1 ctde-lstm-lin-f0.5-x1-q40-smooth1 ctde-lstm-lin-f0.5-theta1-x1-q20-smooth1" \
-         "shared-lstm shared-lstm-f0.5" \
-         "shared-lstm-lin-f0.5)" >&2; return 1 ;;
+    *) echo "unknown probe $1 (known: $(declare -f probe_args | sed -n 's/^ *\([a-z0-9.-]*\))$/\1/p' | tr '\n' ' '))" >&2
+       return 1 ;;
   esac
 }
 read -r -a PROBES <<< "${PROBES:-shared-f0.5-mem shared-lstm-f0.5}"

@@ -174,11 +174,11 @@ class Method:
         when it has memory channels on (``memory``; runs that differ only in the channels' options
         share a label)."""
         cfg = env_config or {}
-        w = (cfg.get("reward_weights") or {}).get("force", DEFAULT_REWARD_WEIGHTS["force"])
+        rw = cfg.get("reward_weights") or {}
+        w = rw.get("force", DEFAULT_REWARD_WEIGHTS["force"])
         out = self.name if w == DEFAULT_REWARD_WEIGHTS["force"] else f"{self.name}-f{w:g}"
         w1 = (training or {}).get("final_force_weight")
         out += "" if w1 is None else (f"-f{w:g}" if out == self.name else "") + f"to{w1:g}"
-        rw = cfg.get("reward_weights") or {}
         out += "".join(f"-{k}{rw[k]:g}" for k in sorted(rw)
                        if k != "force" and rw[k] != DEFAULT_REWARD_WEIGHTS[k])
         x = (training or {}).get("excess_weight") or 0.0
